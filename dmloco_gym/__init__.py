@@ -1,0 +1,14 @@
+"""DMLoco-Gym: Gymnasium environments for a Unitree Aliengo quadruped in MuJoCo.
+
+``import dmloco_gym`` registers ``DMLoco-Trot-v0``, ``DMLoco-Bound-v0``, ``DMLoco-Pace-v0``,
+``DMLoco-Pronk-v0``, ``DMLoco-MultiGait-v0`` and ``DMLoco-Transition-v0``.
+"""
+
+from dmloco_gym.gaits import FEET, GAITS, GAIT_TABLE, make_goal
+from dmloco_gym.registration import ENV_IDS, register_envs
+
+__version__ = "0.1.0"
+
+register_envs()
+
+__all__ = ["ENV_IDS", "FEET", "GAITS", "GAIT_TABLE", "make_goal", "__version__"]

@@ -1,0 +1,192 @@
+"""Goal schedules: which velocity command and gait a robot is asked for, and when it changes.
+
+A task draws, at every reset, an :class:`EpisodeGoals`: the first goal and an optional list of
+goal changes at given control steps. The environments apply the changes; ``set_goal`` on an env
+changes the goal by hand (transitions, language, teleoperation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from dmloco_gym.gaits import COMMAND_RANGES, GAITS, gait_index, resolve_gait, validate_command
+from dmloco_gym.robots.aliengo import CONTROL_DT
+
+TRANSITION_PAIRS: tuple[tuple[str, str], ...] = (
+    ("trot", "bound"),
+    ("bound", "pace"),
+    ("pace", "pronk"),
+    ("pronk", "trot"),
+)
+"""The paper's four gait-transition pairs."""
+
+TRANSITION_SPEEDS: tuple[float, ...] = (0.1, 0.5, 1.0)
+"""The paper's three transition speeds, m/s (forward)."""
+
+MIN_PLANAR_SPEED: float = 0.2
+"""Single-axis sampling zeroes planar commands slower than this (the authors' data rule)."""
+
+
+@dataclass(frozen=True)
+class GoalChange:
+    """A goal that takes effect at control step ``step`` of the episode."""
+
+    step: int
+    command: tuple[float, float, float]
+    gait: int
+
+
+@dataclass(frozen=True)
+class EpisodeGoals:
+    """The first goal of an episode and the changes that follow it (sorted by step)."""
+
+    command: tuple[float, float, float]
+    gait: int
+    changes: tuple[GoalChange, ...] = field(default_factory=tuple)
+
+
+def sample_command(rng: np.random.Generator, mode: str = "uniform") -> tuple[float, float, float]:
+    """Draw a ``(vx, vy, wz)`` command from the paper's ranges.
+
+    :param mode: ``"uniform"``: every component uniform in its range (the evaluation protocol);
+        ``"single_axis"``: one of vx, vy, wz non-zero, planar speeds under
+        :data:`MIN_PLANAR_SPEED` zeroed (like the authors' expert data).
+    """
+    if mode == "uniform":
+        return tuple(float(rng.uniform(low, high)) for low, high in COMMAND_RANGES)
+    if mode == "single_axis":
+        command = [0.0, 0.0, 0.0]
+        axis = int(rng.integers(3))
+        low, high = COMMAND_RANGES[axis]
+        value = float(rng.uniform(low, high))
+        if axis < 2 and abs(value) < MIN_PLANAR_SPEED:
+            value = 0.0
+        command[axis] = value
+        return tuple(command)
+    raise ValueError(f"unknown command sampling mode {mode!r}; expected 'uniform' or 'single_axis'")
+
+
+def _option_goal(options: dict[str, Any]) -> tuple[tuple[float, float, float] | None, int | None]:
+    command = options.get("command")
+    gait = options.get("gait")
+    if command is not None:
+        command = tuple(float(v) for v in validate_command(command))
+    if gait is not None:
+        gait = resolve_gait(gait)
+    return command, gait
+
+
+class Task:
+    """Base class: draws the goals of one episode.
+
+    ``reset(options=...)`` of the envs passes its options here: ``{"gait": "bound",
+    "command": (vx, vy, wz)}`` pins the first goal.
+    """
+
+    name: str = "task"
+
+    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> EpisodeGoals:
+        raise NotImplementedError
+
+
+@dataclass
+class VelocityTask(Task):
+    """One gait, one command per episode (``DMLoco-<Gait>-v0``); optionally resampled.
+
+    :param gait: the gait, or ``None`` to draw one per episode (``DMLoco-MultiGait-v0``).
+    :param command_sampling: ``"uniform"`` or ``"single_axis"`` (see :func:`sample_command`).
+    :param resample_interval: seconds between new commands (and gaits, when ``gait`` is None);
+        ``None`` keeps one goal for the whole episode.
+    :param episode_seconds: episode length used to lay out resampling, seconds.
+    """
+
+    gait: str | None = None
+    command_sampling: str = "uniform"
+    resample_interval: float | None = None
+    episode_seconds: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.gait is not None:
+            gait_index(self.gait)
+        sample_command(np.random.default_rng(0), self.command_sampling)  # validates the mode
+        if self.resample_interval is not None and not self.resample_interval > 0:
+            raise ValueError(f"resample_interval={self.resample_interval} must be positive seconds or None")
+        self.name = "velocity" if self.gait is not None else "multigait"
+
+    def _draw_gait(self, rng: np.random.Generator) -> int:
+        return gait_index(self.gait) if self.gait is not None else int(rng.integers(len(GAITS)))
+
+    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> EpisodeGoals:
+        command, gait = _option_goal(options or {})
+        if gait is None:
+            gait = self._draw_gait(rng)
+        if command is None:
+            command = sample_command(rng, self.command_sampling)
+        changes = []
+        if self.resample_interval is not None:
+            every = max(1, int(round(self.resample_interval / CONTROL_DT)))
+            last = int(round(self.episode_seconds / CONTROL_DT))
+            for step in range(every, last, every):
+                changes.append(GoalChange(step, sample_command(rng, self.command_sampling), self._draw_gait(rng)))
+        return EpisodeGoals(command, gait, tuple(changes))
+
+
+@dataclass
+class TransitionTask(Task):
+    """Gait transitions inside the episode (``DMLoco-Transition-v0``).
+
+    The robot walks forward at ``speed`` in the first gait of a pair and is switched to the
+    second gait at ``switch_time``. Options: ``{"pair": ("trot", "bound"), "speed": 0.5}``;
+    either left out is drawn from :data:`TRANSITION_PAIRS` and :data:`TRANSITION_SPEEDS`.
+
+    :param pairs: the pairs to draw from.
+    :param speeds: the forward speeds to draw from, m/s.
+    :param switch_time: seconds into the episode at which the gait changes.
+    """
+
+    pairs: Sequence[tuple[str, str]] = TRANSITION_PAIRS
+    speeds: Sequence[float] = TRANSITION_SPEEDS
+    switch_time: float = 5.0
+    name: str = "transition"
+
+    def __post_init__(self) -> None:
+        for pair in self.pairs:
+            self._check_pair(pair)
+        for speed in self.speeds:
+            validate_command((speed, 0.0, 0.0))
+
+    @staticmethod
+    def _check_pair(pair: Any) -> tuple[int, int]:
+        if isinstance(pair, str):
+            pair = tuple(part.strip() for part in pair.replace("->", ",").split(","))
+        if len(pair) != 2:
+            raise ValueError(f"transition pair {pair!r} must name two gaits, e.g. ('trot', 'bound')")
+        return gait_index(pair[0]), gait_index(pair[1])
+
+    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> EpisodeGoals:
+        options = options or {}
+        pair = options.get("pair")
+        first, second = self._check_pair(pair if pair is not None else self.pairs[int(rng.integers(len(self.pairs)))])
+        speed = options.get("speed")
+        speed = float(self.speeds[int(rng.integers(len(self.speeds)))] if speed is None else speed)
+        command = tuple(float(v) for v in validate_command((speed, 0.0, 0.0)))
+        step = int(round(self.switch_time / CONTROL_DT))
+        return EpisodeGoals(command, first, (GoalChange(step, command, second),))
+
+
+def make_task(task: str | Task, gait: str | None = None, **kwargs: Any) -> Task:
+    """A :class:`Task` from its name (``"velocity"``, ``"multigait"``, ``"transition"``) or as is."""
+    if isinstance(task, Task):
+        return task
+    if task == "velocity":
+        if gait is None:
+            raise ValueError("task 'velocity' needs a gait, e.g. gait='trot'")
+        return VelocityTask(gait=gait, **kwargs)
+    if task == "multigait":
+        return VelocityTask(gait=None, **kwargs)
+    if task == "transition":
+        return TransitionTask(**kwargs)
+    raise ValueError(f"unknown task {task!r}; expected 'velocity', 'multigait' or 'transition'")
