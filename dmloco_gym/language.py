@@ -843,15 +843,24 @@ DATASET_DIR: Path = Path(__file__).resolve().parent.parent / "datasets" / "instr
 """Where :func:`write_corpus` puts the corpus by default."""
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
+
+    A reader never sees a half-written file; the file gets the usual ``0o666 & ~umask`` mode.
+    """
+    path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as stream:
-            stream.write(text)
+        with os.fdopen(fd, "wb") as stream:
+            stream.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
 
 
 def _jsonl(rows: Iterable[Instruction | Distractor]) -> str:
@@ -929,11 +938,7 @@ def write_corpus(directory: str | os.PathLike = DATASET_DIR, seed: int = 0, n: i
     texts = {f"{s}.jsonl": _jsonl(i for i in corpus if i.split == s) for s in SPLITS}
     texts |= {f"distractors_{s}.jsonl": _jsonl(d for d in distractors if d.split == s) for s in SPLITS}
     texts["README.md"] = _readme(corpus, distractors, seed)
-    paths = {}
-    for name, text in texts.items():
-        _atomic_write_text(directory / name, text)
-        paths[name] = directory / name
-    return paths
+    return {name: atomic_write_bytes(directory / name, text.encode("utf-8")) for name, text in texts.items()}
 
 
 def load_corpus(directory: str | os.PathLike = DATASET_DIR) -> dict[str, list[Instruction]]:

@@ -36,7 +36,17 @@ JOINT_VEL_SCALE: float = 0.05
 STATE_SIZE: int = 3 + 3 + 12 + 12 + 12
 """``state``: base angular velocity x0.25 (3), projected gravity (3), joint position - default
 (12), joint velocity x0.05 (12), last action (12)."""
-PRIVILEGED_SIZE: int = 3 + 1 + 4 + 4 + 8 + 4
+PRIVILEGED_SLICES: dict[str, slice] = {
+    "base_lin_vel": slice(0, 3),
+    "base_height": slice(3, 4),
+    "foot_contact": slice(4, 8),
+    "foot_force": slice(8, 12),
+    "phase_sin": slice(12, 16),
+    "phase_cos": slice(16, 20),
+    "desired_contact": slice(20, 24),
+}
+"""Where each quantity sits in the ``privileged`` observation."""
+PRIVILEGED_SIZE: int = 24
 """``privileged``: base linear velocity in the base frame (3, m/s), base height (1, m), foot
 contacts (4, 0/1), foot normal forces / 100 N (4), sin and cos of the foot phases (8), desired
 contacts (4)."""

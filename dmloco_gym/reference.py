@@ -1,0 +1,173 @@
+"""A reference gait controller: foot trajectories from the gait clock through leg inverse kinematics.
+
+For every foot, the gait clock gives a phase. In stance the foot sweeps backwards under its
+hip at the commanded foot velocity; in swing it lifts along a half sine and is placed ahead by
+the Raibert heuristic (plus a feedback term on the measured base velocity). Attitude feedback
+lowers or raises feet to keep the trunk level. Leg inverse kinematics turns foot positions into
+joint targets, which are expressed as env actions.
+
+It needs the env's privileged observation (gait clock, base velocity), so make its env with
+``privileged_obs=True``. It is the demo's controller, the baseline of the evaluation harness,
+and the trajectory generator under the learned residual of the gait experts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dmloco_gym import gaits
+from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
+from dmloco_gym.envs.core import ANG_VEL_SCALE, ActionConfig
+from dmloco_gym.robots import aliengo
+
+SIDE: np.ndarray = np.array([1.0, -1.0, 1.0, -1.0])
+"""+1 for left legs, -1 for right legs (FEET order)."""
+
+
+def leg_ik(foot: np.ndarray) -> np.ndarray:
+    """Joint angles (..., 4, 3) putting each foot at ``foot`` (..., 4, 3), metres, in the base
+    frame. Unreachable targets are pulled onto the workspace boundary."""
+    rel = foot - aliengo.HIP_POSITIONS
+    x, y, z = rel[..., 0], rel[..., 1], rel[..., 2]
+    l1 = aliengo.LEG_LINKS["hip_offset"] * SIDE
+    l2, l3 = aliengo.LEG_LINKS["thigh"], aliengo.LEG_LINKS["calf"]
+    yz2 = np.maximum(y * y + z * z, l1 * l1 + 1e-6)
+    z_leg = -np.sqrt(yz2 - l1 * l1)
+    hip = np.arctan2(z, y) - np.arctan2(z_leg, l1)
+    reach2 = np.clip(x * x + z_leg * z_leg, (0.05) ** 2, (0.98 * (l2 + l3)) ** 2)
+    cos_knee = np.clip((reach2 - l2 * l2 - l3 * l3) / (2 * l2 * l3), -1.0, 1.0)
+    knee = -np.arccos(cos_knee)
+    thigh = np.arctan2(-x, -z_leg) - np.arctan2(l3 * np.sin(knee), l2 + l3 * np.cos(knee))
+    return np.stack([hip, thigh, knee], axis=-1)
+
+
+def leg_jacobian(joints: np.ndarray, eps: float = 1e-5) -> np.ndarray:
+    """d foot / d joints (..., 4, 3, 3) by central differences of :func:`leg_fk`."""
+    columns = []
+    for k in range(3):
+        step = np.zeros(3)
+        step[k] = eps
+        columns.append((leg_fk(joints + step) - leg_fk(joints - step)) / (2 * eps))
+    return np.stack(columns, axis=-1)
+
+
+def leg_fk(joints: np.ndarray) -> np.ndarray:
+    """Foot positions (..., 4, 3) in the base frame from joint angles (..., 4, 3)."""
+    hip, thigh, knee = joints[..., 0], joints[..., 1], joints[..., 2]
+    l1 = aliengo.LEG_LINKS["hip_offset"] * SIDE
+    l2, l3 = aliengo.LEG_LINKS["thigh"], aliengo.LEG_LINKS["calf"]
+    x = -l2 * np.sin(thigh) - l3 * np.sin(thigh + knee)
+    z_leg = -l2 * np.cos(thigh) - l3 * np.cos(thigh + knee)
+    y = l1 * np.cos(hip) - z_leg * np.sin(hip)
+    z = l1 * np.sin(hip) + z_leg * np.cos(hip)
+    return np.stack([x, y, z], axis=-1) + aliengo.HIP_POSITIONS
+
+
+@dataclass
+class ReferenceController:
+    """Clock-driven foot trajectories + Raibert placement + leg IK, for N robots at once.
+
+    :param stance_depth: foot depth below the hips that is commanded in stance, metres (deeper
+        than the trunk actually sits: the soft PD gains sag under the robot's weight).
+    :param velocity_gain: Raibert feedback on the planar base-velocity error, seconds.
+    :param stride_gain: commanded stride over the ideal no-slip stride (makes up for slip and
+        the soft PD's lag).
+    :param attitude_gain: metres of foot height per unit of projected-gravity tilt.
+    :param attitude_damping: metres of foot height per (rad/s x m) of roll/pitch rate.
+    :param push_depth: extra stance depth at mid-stance for the flight gaits (bound, pronk).
+    :param kp: the PD stiffness the env uses: stance legs get a feed-forward target offset
+        ``J^T f / kp`` that carries the robot's weight.
+    :param action: must match the env's action mapping.
+    """
+
+    stance_depth: float = 0.34
+    velocity_gain: float = 0.1
+    stride_gain: float = 1.0
+    attitude_gain: float = 2.0
+    attitude_damping: float = 0.05
+    push_depth: float = 0.0
+    kp: float = aliengo.KP
+    action: ActionConfig = ActionConfig()
+    privileged_obs: bool = True
+    history_length: int = 0
+
+    def __post_init__(self) -> None:
+        table = [gaits.GAIT_TABLE[name] for name in gaits.GAITS]
+        self._duty = np.array([g.duty for g in table])
+        self._frequency = np.array([g.frequency for g in table])
+        self._swing = np.array([g.swing_height for g in table])
+        self._flight = np.array([name in ("bound", "pronk") for name in gaits.GAITS])
+        self._scales = self.action.scales()
+        self._nominal_xy = leg_fk(aliengo.DEFAULT_POSE.reshape(4, 3))[:, :2]
+        model = aliengo.build_model(visual=False)
+        self._weight = float(model.body_subtreemass[model.body(aliengo.BASE_BODY).id] * 9.81)
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions (N, 12) for a batch of observations with ``state``, ``goal``, ``privileged``."""
+        feet, load = self._plan(observation)
+        joints = leg_ik(feet)
+        # weight compensation: the joint torque that presses a stance foot down with `load` N
+        torque = np.einsum("nfji,nfj->nfi", leg_jacobian(joints), np.stack(
+            [np.zeros_like(load), np.zeros_like(load), -load], axis=-1))
+        targets = (joints + torque / self.kp).reshape(-1, aliengo.NUM_JOINTS)
+        return np.clip((targets - aliengo.DEFAULT_POSE) / self._scales, -1.0, 1.0)
+
+    def foot_targets(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        """Desired foot positions (N, 4, 3) in the base frame."""
+        return self._plan(observation)[0]
+
+    def _plan(self, observation: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Foot targets (N, 4, 3) and the vertical load each foot should carry (N, 4), N."""
+        state, goal, privileged = (np.atleast_2d(observation[k]).astype(np.float64) for k in ("state", "goal", "privileged"))
+        gait = np.argmax(goal[:, 3:], axis=1)
+        command = goal[:, :3]
+        duty, frequency = self._duty[gait][:, None], self._frequency[gait][:, None]
+        phase = np.mod(np.arctan2(privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]]) / (2 * np.pi), 1.0)
+        base_vel = privileged[:, P["base_lin_vel"]]
+        gravity = state[:, 3:6]
+
+        nominal = np.zeros((len(state), 4, 3))
+        nominal[:, :, :2] = self._nominal_xy
+        # planar foot velocity relative to the trunk: v_xy + wz x r
+        foot_vel = np.stack(
+            [command[:, None, 0] - command[:, None, 2] * nominal[:, :, 1],
+             command[:, None, 1] + command[:, None, 2] * nominal[:, :, 0]], axis=-1
+        )
+        stance_time = duty / frequency
+        stride = self.stride_gain * foot_vel * stance_time[..., None]
+        feedback = self.velocity_gain * (base_vel[:, None, :2] - command[:, None, :2])
+
+        in_stance = phase < duty
+        stance_progress = np.clip(phase / duty, 0.0, 1.0)
+        swing_progress = np.clip((phase - duty) / (1.0 - duty), 0.0, 1.0)
+        # stance: from +stride/2 to -stride/2; swing: back to +stride/2 (+ feedback), smoothly
+        stance_offset = (0.5 - stance_progress)[..., None] * stride
+        blend = (0.5 - 0.5 * np.cos(np.pi * swing_progress))[..., None]
+        swing_offset = (blend - 0.5) * stride + blend * feedback
+        offset = np.where(in_stance[..., None], stance_offset, swing_offset)
+
+        height = self._swing[gait][:, None] * np.sin(np.pi * swing_progress) * ~in_stance
+        push = self.push_depth * self._flight[gait][:, None] * np.sin(np.pi * stance_progress) * in_stance
+        # level the trunk (PD on roll and pitch): extend the legs on the side that drops
+        rate = state[:, 0:3] / ANG_VEL_SCALE
+        tilt = -(gravity[:, None, 0] * nominal[:, :, 0] + gravity[:, None, 1] * nominal[:, :, 1])
+        tilt_rate = rate[:, None, 1] * nominal[:, :, 0] - rate[:, None, 0] * nominal[:, :, 1]
+        depth = self.stance_depth + push - height - self.attitude_gain * tilt + self.attitude_damping * tilt_rate
+
+        targets = nominal.copy()
+        targets[:, :, :2] += offset
+        targets[:, :, 2] = -depth
+        # stance feet share the weight so that its cycle average equals m g
+        load = self._weight / (4 * duty) * gaits.desired_contact(phase, duty)
+        return targets, load
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Stateless: nothing to reset."""
+
+
+def reference_controller() -> ReferenceController:
+    """The reference controller with default gains (what ``dmloco demo`` runs)."""
+    return ReferenceController()
+

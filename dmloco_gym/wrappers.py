@@ -1,0 +1,126 @@
+"""Observation history for the single and the vector envs (the diffusion policy sees 30 frames)."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+from gymnasium.vector.utils import batch_space
+
+HISTORY_KEYS: tuple[str, ...] = ("state", "goal")
+DEFAULT_HISTORY: int = 30
+
+
+class HistoryBuffer:
+    """The last ``length`` frames of some observation keys for N envs, newest last.
+
+    A reset row is zero-filled before its first frame is written.
+    """
+
+    def __init__(self, num_envs: int, length: int, sizes: dict[str, int]) -> None:
+        if length < 1:
+            raise ValueError(f"history length={length} must be at least 1")
+        self.length = length
+        self.frames = {key: np.zeros((num_envs, length, size), dtype=np.float32) for key, size in sizes.items()}
+
+    def clear(self, rows: np.ndarray | slice = slice(None)) -> None:
+        for frames in self.frames.values():
+            frames[rows] = 0.0
+
+    def push(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Append one batched frame and return the stacked history (copies)."""
+        out = dict(observation)
+        for key, frames in self.frames.items():
+            frames[:, :-1] = frames[:, 1:]
+            frames[:, -1] = observation[key]
+            out[key] = frames.copy()
+        return out
+
+
+def history_space(space: spaces.Dict, length: int, keys: Sequence[str] = HISTORY_KEYS) -> spaces.Dict:
+    """``space`` with each key in ``keys`` turned into (length, size)."""
+    out = dict(space.spaces)
+    for key in keys:
+        box = space[key]
+        out[key] = spaces.Box(
+            np.repeat(np.minimum(box.low, 0)[None], length, 0), np.repeat(np.maximum(box.high, 0)[None], length, 0),
+            dtype=box.dtype,
+        )
+    return spaces.Dict(out)
+
+
+def _sizes(space: spaces.Dict, keys: Sequence[str]) -> dict[str, int]:
+    missing = [key for key in keys if key not in space.spaces]
+    if missing:
+        raise ValueError(f"observation has no key(s) {missing}; it has {list(space.spaces)}")
+    return {key: int(np.prod(space[key].shape)) for key in keys}
+
+
+class FrameHistory(gym.ObservationWrapper):
+    """Single env: ``state`` and ``goal`` become (H, size) stacks of the last H frames.
+
+    :param env: an env with a Dict observation space.
+    :param length: H, the number of frames (default 30).
+    :param keys: the keys to stack; other keys pass through.
+    """
+
+    def __init__(self, env: gym.Env, length: int = DEFAULT_HISTORY, keys: Sequence[str] = HISTORY_KEYS) -> None:
+        super().__init__(env)
+        self.keys = tuple(keys)
+        self.buffer = HistoryBuffer(1, length, _sizes(env.observation_space, self.keys))
+        self.observation_space = history_space(env.observation_space, length, self.keys)
+
+    def reset(self, **kwargs: Any):
+        self.buffer.clear()
+        return super().reset(**kwargs)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        batched = self.buffer.push({key: observation[key][None] for key in self.keys})
+        return {**observation, **{key: batched[key][0] for key in self.keys}}
+
+
+class VectorFrameHistory(VectorWrapper):
+    """Vector env: the same history per robot, cleared when that robot's episode restarts
+    (works with the ``NEXT_STEP`` and ``SAME_STEP`` autoreset modes)."""
+
+    def __init__(self, env: VectorEnv, length: int = DEFAULT_HISTORY, keys: Sequence[str] = HISTORY_KEYS) -> None:
+        super().__init__(env)
+        self.keys = tuple(keys)
+        self.buffer = HistoryBuffer(env.num_envs, length, _sizes(env.single_observation_space, self.keys))
+        self.single_observation_space = history_space(env.single_observation_space, length, self.keys)
+        self.observation_space = batch_space(self.single_observation_space, env.num_envs)
+        self._autoreset = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        self._restarting = np.zeros(env.num_envs, dtype=bool)
+
+    def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None):
+        observation, info = self.env.reset(seed=seed, options=options)
+        mask = (options or {}).get("reset_mask")
+        self.buffer.clear(slice(None) if mask is None else np.asarray(mask, dtype=bool))
+        self._restarting[:] = False
+        return self.buffer.push(observation), info
+
+    def step(self, actions: np.ndarray):
+        observation, reward, terminated, truncated, info = self.env.step(actions)
+        done = terminated | truncated
+        if self._autoreset == AutoresetMode.SAME_STEP:
+            if done.any():
+                info = dict(info)
+                info["final_obs"] = self._stack_final(info["final_obs"], done)
+            self.buffer.clear(done)
+        else:
+            self.buffer.clear(self._restarting)
+            self._restarting = done
+        return self.buffer.push(observation), reward, terminated, truncated, info
+
+    def _stack_final(self, final_obs: np.ndarray, done: np.ndarray) -> np.ndarray:
+        """Each finished robot's last observation with its history (before it is cleared)."""
+        stacked = np.empty_like(final_obs)
+        for i in np.flatnonzero(done):
+            frame = dict(final_obs[i])
+            for key in self.keys:
+                frame[key] = np.concatenate([self.buffer.frames[key][i, 1:], frame[key][None]], axis=0)
+            stacked[i] = frame
+        return stacked
