@@ -4,6 +4,12 @@
 ``DMLoco-Pronk-v0``, ``DMLoco-MultiGait-v0`` and ``DMLoco-Transition-v0``.
 """
 
+import os
+
+# Offscreen rendering without a display uses EGL; it must be chosen before mujoco is imported.
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 from dmloco_gym.gaits import FEET, GAITS, GAIT_TABLE, make_goal
 from dmloco_gym.registration import ENV_IDS, register_envs
 

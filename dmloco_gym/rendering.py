@@ -1,21 +1,17 @@
 """Offscreen rendering of a robot state, and video writing.
 
-Set ``MUJOCO_GL=egl`` on a machine without a display (this module sets it when unset).
+Without a display, ``import dmloco_gym`` selects ``MUJOCO_GL=egl`` (unless already set).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Iterable
 
+import mujoco
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
-
-from dmloco_gym.robots import aliengo  # noqa: E402
+from dmloco_gym.robots import aliengo
 
 
 class StateRenderer:
