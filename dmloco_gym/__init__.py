@@ -10,7 +10,7 @@ import os
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dmloco_gym.gaits import FEET, GAITS, GAIT_TABLE, make_goal
+from dmloco_gym.gaits import FEET, GAIT_TABLE, GAITS, make_goal
 from dmloco_gym.registration import ENV_IDS, register_envs
 
 __version__ = "0.1.0"

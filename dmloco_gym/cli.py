@@ -12,8 +12,8 @@ import importlib
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -69,8 +69,13 @@ def run_demo(args: argparse.Namespace) -> int:
 
     policy = load_policy(args.policy)
     render = "rgb_array" if args.video else None
-    env = gym.make(TASK_IDS[args.task], privileged_obs=bool(policy.privileged_obs), randomize=not args.no_randomize,
-                   render_mode=render, max_episode_steps=int(round(args.seconds * 50)))
+    env = gym.make(
+        TASK_IDS[args.task],
+        privileged_obs=bool(policy.privileged_obs),
+        randomize=not args.no_randomize,
+        render_mode=render,
+        max_episode_steps=int(round(args.seconds * 50)),
+    )
     if policy.history_length:
         env = FrameHistory(env, policy.history_length)
     options = {"command": tuple(args.command)} if args.command else None
@@ -85,7 +90,9 @@ def run_demo(args: argparse.Namespace) -> int:
         seen = recognise_gait(recent)[-1] if len(recent) >= WINDOW else -1
         grid.add_row("time", f"{step * 0.02:5.2f} s")
         grid.add_row("command (vx, vy, wz)", np.array2string(info["command"], precision=2))
-        grid.add_row("base velocity", np.array2string(np.r_[info["base_lin_vel"][:2], info["base_ang_vel"][2]], precision=2))
+        grid.add_row(
+            "base velocity", np.array2string(np.r_[info["base_lin_vel"][:2], info["base_ang_vel"][2]], precision=2)
+        )
         grid.add_row("commanded gait", GAITS[info["gait"]])
         grid.add_row("recognised gait", GAITS[seen] if seen >= 0 else "-")
         grid.add_row("contacts FL FR RL RR", " ".join("█" if c else "·" for c in info["foot_contact"]))
@@ -121,8 +128,9 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.gait_diagram:
         from dmloco_gym.plots import plot_contact_diagram
 
-        path = plot_contact_diagram(np.array(contacts), args.gait_diagram, commanded=np.array(desired),
-                                    title=f"{args.task}, {args.policy}")
+        path = plot_contact_diagram(
+            np.array(contacts), args.gait_diagram, commanded=np.array(desired), title=f"{args.task}, {args.policy}"
+        )
         console.print(f"gait diagram: {path}")
     return 0
 
@@ -150,8 +158,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     else:
         total = len(TRANSITION_PAIRS) * len(TRANSITION_SPEEDS) * _batches(args.episodes) * EPISODE_STEPS
         with tqdm(total=total, desc="evaluate transition", unit="step") as bar:
-            result = evaluate_transition(policy, episodes=args.episodes, seed=args.seed,
-                                         randomize=not args.no_randomize, progress=bar.update)
+            result = evaluate_transition(
+                policy, episodes=args.episodes, seed=args.seed, randomize=not args.no_randomize, progress=bar.update
+            )
     result["policy"] = args.policy
     result["episodes"] = args.episodes
     print(format_table(result))

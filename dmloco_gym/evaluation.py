@@ -18,8 +18,9 @@ Metrics (after a 1 s warm-up, over the steps the robot is upright):
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -54,28 +55,42 @@ class Rollouts:
     termination_reason: np.ndarray
 
     @classmethod
-    def concatenate(cls, parts: Sequence["Rollouts"]) -> "Rollouts":
+    def concatenate(cls, parts: Sequence[Rollouts]) -> Rollouts:
         """Join batches along the episode axis (axis 1 of per-step arrays, 0 of per-episode ones)."""
         per_episode = ("terminated", "termination_reason")
-        return cls(**{
-            name: np.concatenate([getattr(p, name) for p in parts], axis=0 if name in per_episode else 1)
-            for name in cls.__dataclass_fields__
-        })
+        return cls(
+            **{
+                name: np.concatenate([getattr(p, name) for p in parts], axis=0 if name in per_episode else 1)
+                for name in cls.__dataclass_fields__
+            }
+        )
 
 
 def make_eval_env(env_id: str, num_envs: int, policy: BatchPolicy, randomize: bool = True, **env_kwargs: Any):
     """The vector env a policy is evaluated in (with the observation keys and history it needs)."""
     env = gym.make_vec(
-        env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-        privileged_obs=bool(policy.privileged_obs), randomize=randomize, **env_kwargs,
+        env_id,
+        num_envs=num_envs,
+        vectorization_mode="vector_entry_point",
+        privileged_obs=bool(policy.privileged_obs),
+        randomize=randomize,
+        **env_kwargs,
     )
     if policy.history_length:
         env = VectorFrameHistory(env, length=policy.history_length)
     return env
 
 
-def rollout(policy: Any, env_id: str, episodes: int, seed: int, options: dict[str, Any] | None = None,
-            randomize: bool = True, steps: int = EPISODE_STEPS, progress: Any = None) -> Rollouts:
+def rollout(
+    policy: Any,
+    env_id: str,
+    episodes: int,
+    seed: int,
+    options: dict[str, Any] | None = None,
+    randomize: bool = True,
+    steps: int = EPISODE_STEPS,
+    progress: Any = None,
+) -> Rollouts:
     """Run ``episodes`` episodes of ``steps`` steps (batched); a fallen robot stops counting."""
     policy = as_batch_policy(policy)
     parts = []
@@ -107,14 +122,20 @@ def _rollout_batch(policy: BatchPolicy, env, seed: int, options, steps: int, pro
         if progress is not None:
             progress()
     return Rollouts(
-        contacts=np.stack(record["foot_contact"]), base_lin_vel=np.stack(record["base_lin_vel"]),
-        base_ang_vel=np.stack(record["base_ang_vel"]), command=np.stack(record["command"]),
-        gait=np.stack(record["gait"]), alive=np.stack(alive_steps),
-        terminated=terminated, termination_reason=reasons,
+        contacts=np.stack(record["foot_contact"]),
+        base_lin_vel=np.stack(record["base_lin_vel"]),
+        base_ang_vel=np.stack(record["base_ang_vel"]),
+        command=np.stack(record["command"]),
+        gait=np.stack(record["gait"]),
+        alive=np.stack(alive_steps),
+        terminated=terminated,
+        termination_reason=reasons,
     )
 
 
-def episode_metrics(rollouts: Rollouts, start: int = WARMUP_STEPS, gait_from: int | None = None) -> dict[str, np.ndarray]:
+def episode_metrics(
+    rollouts: Rollouts, start: int = WARMUP_STEPS, gait_from: int | None = None
+) -> dict[str, np.ndarray]:
     """Per-episode metrics over steps ``start..`` (``gait_from``: where gait accuracy starts)."""
     valid = rollouts.alive.copy()
     valid[:start] = False
@@ -136,18 +157,29 @@ def episode_metrics(rollouts: Rollouts, start: int = WARMUP_STEPS, gait_from: in
 
 def summarize(metrics: Iterable[dict[str, np.ndarray]]) -> dict[str, float]:
     """Pool per-episode metrics: rates and means (NaN tracking of robots that fell at once is skipped)."""
-    pooled = {key: np.concatenate([m[key] for m in metrics]) for key in ("success", "tracking_mse", "yaw_mse", "gait_accuracy")}
+    pooled = {
+        key: np.concatenate([m[key] for m in metrics])
+        for key in ("success", "tracking_mse", "yaw_mse", "gait_accuracy")
+    }
     return {
         "success_rate": float(pooled["success"].mean()),
-        "tracking_mse": float(np.nanmean(pooled["tracking_mse"])) if np.isfinite(pooled["tracking_mse"]).any() else float("nan"),
+        "tracking_mse": float(np.nanmean(pooled["tracking_mse"]))
+        if np.isfinite(pooled["tracking_mse"]).any()
+        else float("nan"),
         "yaw_mse": float(np.nanmean(pooled["yaw_mse"])) if np.isfinite(pooled["yaw_mse"]).any() else float("nan"),
         "gait_accuracy": float(pooled["gait_accuracy"].mean()),
         "episodes": int(pooled["success"].size),
     }
 
 
-def evaluate_velocity(policy: Any, gaits: Sequence[str] = GAITS, episodes: int = 100, seed: int = 0,
-                      randomize: bool = True, progress: Any = None) -> dict[str, Any]:
+def evaluate_velocity(
+    policy: Any,
+    gaits: Sequence[str] = GAITS,
+    episodes: int = 100,
+    seed: int = 0,
+    randomize: bool = True,
+    progress: Any = None,
+) -> dict[str, Any]:
     """The velocity-tracking protocol; returns ``{"per_gait": {gait: metrics}, "total": metrics}``.
 
     Gait ``g`` is seeded ``seed + 1000 * index(g)``, so a gait's figures do not depend on which
@@ -156,7 +188,9 @@ def evaluate_velocity(policy: Any, gaits: Sequence[str] = GAITS, episodes: int =
     per_gait, pooled = {}, []
     for gait in gaits:
         env_id = f"DMLoco-{gait.capitalize()}-v0"
-        records = rollout(policy, env_id, episodes, seed + 1000 * gait_index(gait), randomize=randomize, progress=progress)
+        records = rollout(
+            policy, env_id, episodes, seed + 1000 * gait_index(gait), randomize=randomize, progress=progress
+        )
         metrics = episode_metrics(records)
         per_gait[gait] = summarize([metrics])
         per_gait[gait]["falls"] = _fall_counts(records)
@@ -164,9 +198,16 @@ def evaluate_velocity(policy: Any, gaits: Sequence[str] = GAITS, episodes: int =
     return {"task": "velocity", "seed": seed, "randomize": randomize, "per_gait": per_gait, "total": summarize(pooled)}
 
 
-def evaluate_transition(policy: Any, pairs: Sequence[tuple[str, str]] = TRANSITION_PAIRS,
-                        speeds: Sequence[float] = TRANSITION_SPEEDS, episodes: int = 20, seed: int = 0,
-                        randomize: bool = True, switch_time: float = 5.0, progress: Any = None) -> dict[str, Any]:
+def evaluate_transition(
+    policy: Any,
+    pairs: Sequence[tuple[str, str]] = TRANSITION_PAIRS,
+    speeds: Sequence[float] = TRANSITION_SPEEDS,
+    episodes: int = 20,
+    seed: int = 0,
+    randomize: bool = True,
+    switch_time: float = 5.0,
+    progress: Any = None,
+) -> dict[str, Any]:
     """The gait-transition protocol: ``{"per_transition": {"trot->bound@0.5": metrics}, "per_speed", "total"}``.
 
     Success needs no fall over the whole episode and the new gait followed after the switch
@@ -176,15 +217,26 @@ def evaluate_transition(policy: Any, pairs: Sequence[tuple[str, str]] = TRANSITI
     per_transition, per_speed, pooled = {}, {}, []
     for k, (first, second) in enumerate(pairs):
         for j, speed in enumerate(speeds):
-            records = rollout(policy, "DMLoco-Transition-v0", episodes, seed + 1000 * k + 100 * j,
-                              options={"pair": (first, second), "speed": speed}, randomize=randomize, progress=progress)
+            records = rollout(
+                policy,
+                "DMLoco-Transition-v0",
+                episodes,
+                seed + 1000 * k + 100 * j,
+                options={"pair": (first, second), "speed": speed},
+                randomize=randomize,
+                progress=progress,
+            )
             metrics = episode_metrics(records, gait_from=switch_step + WARMUP_STEPS)
             per_transition[f"{first}->{second}@{speed}"] = summarize([metrics])
             per_speed.setdefault(f"{speed}", []).append(metrics)
             pooled.append(metrics)
     return {
-        "task": "transition", "seed": seed, "randomize": randomize, "per_transition": per_transition,
-        "per_speed": {speed: summarize(metrics) for speed, metrics in per_speed.items()}, "total": summarize(pooled),
+        "task": "transition",
+        "seed": seed,
+        "randomize": randomize,
+        "per_transition": per_transition,
+        "per_speed": {speed: summarize(metrics) for speed, metrics in per_speed.items()},
+        "total": summarize(pooled),
     }
 
 

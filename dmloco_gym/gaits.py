@@ -70,7 +70,7 @@ def gait_index(name: str) -> int:
         raise ValueError(f"unknown gait {name!r}; expected one of {list(GAITS)}") from None
 
 
-def resolve_gait(gait: "str | int") -> int:
+def resolve_gait(gait: str | int) -> int:
     """Gait index from a name or an index; raises ``ValueError`` naming a bad one."""
     if isinstance(gait, str):
         return gait_index(gait)
@@ -101,9 +101,7 @@ def validate_command(command) -> np.ndarray:
     values = np.asarray(command, dtype=np.float64)
     if values.shape != (3,):
         raise ValueError(f"command must be (vx, vy, wz), got shape {values.shape}: {command!r}")
-    for name, value, (low, high), unit in zip(
-        ("vx", "vy", "wz"), values, COMMAND_RANGES, ("m/s", "m/s", "rad/s")
-    ):
+    for name, value, (low, high), unit in zip(("vx", "vy", "wz"), values, COMMAND_RANGES, ("m/s", "m/s", "rad/s")):
         if not np.isfinite(value):
             raise ValueError(f"command {name}={value} is not a finite number")
         if not low <= value <= high:

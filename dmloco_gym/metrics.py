@@ -100,7 +100,9 @@ def contact_schedule(gait: str, steps: int, dt: float = 0.02, phase: float = 0.0
     return foot_phase < table.duty
 
 
-def tracking_errors(base_lin_vel: np.ndarray, base_ang_vel: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tracking_errors(
+    base_lin_vel: np.ndarray, base_ang_vel: np.ndarray, command: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Squared planar velocity error |v_xy - v*_xy|^2 (m^2/s^2) and yaw-rate error (rad^2/s^2)."""
     planar = np.sum(np.square(base_lin_vel[..., :2] - command[..., :2]), axis=-1)
     yaw = np.square(base_ang_vel[..., 2] - command[..., 2])

@@ -10,8 +10,9 @@ from dmloco_gym.gaits import FEET
 from dmloco_gym.robots.aliengo import CONTROL_DT
 
 
-def plot_contact_diagram(contacts: np.ndarray, path: str | Path, title: str = "", dt: float = CONTROL_DT,
-                         commanded: np.ndarray | None = None) -> Path:
+def plot_contact_diagram(
+    contacts: np.ndarray, path: str | Path, title: str = "", dt: float = CONTROL_DT, commanded: np.ndarray | None = None
+) -> Path:
     """Save a gait diagram: one row per foot, a dark bar while the foot is on the ground.
 
     :param contacts: (T, 4) foot contacts in FEET order.
@@ -25,7 +26,7 @@ def plot_contact_diagram(contacts: np.ndarray, path: str | Path, title: str = ""
     contacts = np.asarray(contacts, dtype=bool)
     steps = contacts.shape[0]
     fig, ax = plt.subplots(figsize=(9, 2.4), dpi=120)
-    for row, foot in enumerate(FEET):
+    for row in range(len(FEET)):
         y = len(FEET) - 1 - row
         if commanded is not None:
             ax.broken_barh(_runs(np.asarray(commanded)[:, row] > 0.5, dt), (y - 0.45, 0.9), color="#d8e4f0")

@@ -50,11 +50,15 @@ class DomainRandomization:
             )
 
     @classmethod
-    def nominal(cls) -> "DomainRandomization":
+    def nominal(cls) -> DomainRandomization:
         """No randomization: every factor 1, nothing added, friction 1."""
         return cls(
-            kp_factor=(1.0, 1.0), kd_factor=(1.0, 1.0), motor_strength=(1.0, 1.0),
-            added_mass=(0.0, 0.0), com_offset=(0.0, 0.0), friction=(1.0, 1.0),
+            kp_factor=(1.0, 1.0),
+            kd_factor=(1.0, 1.0),
+            motor_strength=(1.0, 1.0),
+            added_mass=(0.0, 0.0),
+            com_offset=(0.0, 0.0),
+            friction=(1.0, 1.0),
         )
 
     def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray | float]:

@@ -18,51 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmloco_gym import gaits
-from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
 from dmloco_gym.envs.core import ANG_VEL_SCALE, ActionConfig
+from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
 from dmloco_gym.robots import aliengo
-
-SIDE: np.ndarray = np.array([1.0, -1.0, 1.0, -1.0])
-"""+1 for left legs, -1 for right legs (FEET order)."""
-
-
-def leg_ik(foot: np.ndarray) -> np.ndarray:
-    """Joint angles (..., 4, 3) putting each foot at ``foot`` (..., 4, 3), metres, in the base
-    frame. Unreachable targets are pulled onto the workspace boundary."""
-    rel = foot - aliengo.HIP_POSITIONS
-    x, y, z = rel[..., 0], rel[..., 1], rel[..., 2]
-    l1 = aliengo.LEG_LINKS["hip_offset"] * SIDE
-    l2, l3 = aliengo.LEG_LINKS["thigh"], aliengo.LEG_LINKS["calf"]
-    yz2 = np.maximum(y * y + z * z, l1 * l1 + 1e-6)
-    z_leg = -np.sqrt(yz2 - l1 * l1)
-    hip = np.arctan2(z, y) - np.arctan2(z_leg, l1)
-    reach2 = np.clip(x * x + z_leg * z_leg, (0.05) ** 2, (0.98 * (l2 + l3)) ** 2)
-    cos_knee = np.clip((reach2 - l2 * l2 - l3 * l3) / (2 * l2 * l3), -1.0, 1.0)
-    knee = -np.arccos(cos_knee)
-    thigh = np.arctan2(-x, -z_leg) - np.arctan2(l3 * np.sin(knee), l2 + l3 * np.cos(knee))
-    return np.stack([hip, thigh, knee], axis=-1)
-
-
-def leg_jacobian(joints: np.ndarray, eps: float = 1e-5) -> np.ndarray:
-    """d foot / d joints (..., 4, 3, 3) by central differences of :func:`leg_fk`."""
-    columns = []
-    for k in range(3):
-        step = np.zeros(3)
-        step[k] = eps
-        columns.append((leg_fk(joints + step) - leg_fk(joints - step)) / (2 * eps))
-    return np.stack(columns, axis=-1)
-
-
-def leg_fk(joints: np.ndarray) -> np.ndarray:
-    """Foot positions (..., 4, 3) in the base frame from joint angles (..., 4, 3)."""
-    hip, thigh, knee = joints[..., 0], joints[..., 1], joints[..., 2]
-    l1 = aliengo.LEG_LINKS["hip_offset"] * SIDE
-    l2, l3 = aliengo.LEG_LINKS["thigh"], aliengo.LEG_LINKS["calf"]
-    x = -l2 * np.sin(thigh) - l3 * np.sin(thigh + knee)
-    z_leg = -l2 * np.cos(thigh) - l3 * np.cos(thigh + knee)
-    y = l1 * np.cos(hip) - z_leg * np.sin(hip)
-    z = l1 * np.sin(hip) + z_leg * np.cos(hip)
-    return np.stack([x, y, z], axis=-1) + aliengo.HIP_POSITIONS
+from dmloco_gym.robots.kinematics import NOMINAL_FOOT_XY, leg_ik, leg_jacobian
 
 
 @dataclass
@@ -85,7 +44,7 @@ class ReferenceController:
     stance_depth: float = 0.34
     velocity_gain: float = 0.1
     stride_gain: float = 1.0
-    attitude_gain: float = 2.0
+    attitude_gain: float = 3.0
     attitude_damping: float = 0.05
     push_depth: float = 0.0
     kp: float = aliengo.KP
@@ -100,7 +59,6 @@ class ReferenceController:
         self._swing = np.array([g.swing_height for g in table])
         self._flight = np.array([name in ("bound", "pronk") for name in gaits.GAITS])
         self._scales = self.action.scales()
-        self._nominal_xy = leg_fk(aliengo.DEFAULT_POSE.reshape(4, 3))[:, :2]
         model = aliengo.build_model(visual=False)
         self._weight = float(model.body_subtreemass[model.body(aliengo.BASE_BODY).id] * 9.81)
 
@@ -109,8 +67,9 @@ class ReferenceController:
         feet, load = self._plan(observation)
         joints = leg_ik(feet)
         # weight compensation: the joint torque that presses a stance foot down with `load` N
-        torque = np.einsum("nfji,nfj->nfi", leg_jacobian(joints), np.stack(
-            [np.zeros_like(load), np.zeros_like(load), -load], axis=-1))
+        torque = np.einsum(
+            "nfji,nfj->nfi", leg_jacobian(joints), np.stack([np.zeros_like(load), np.zeros_like(load), -load], axis=-1)
+        )
         targets = (joints + torque / self.kp).reshape(-1, aliengo.NUM_JOINTS)
         return np.clip((targets - aliengo.DEFAULT_POSE) / self._scales, -1.0, 1.0)
 
@@ -120,7 +79,9 @@ class ReferenceController:
 
     def _plan(self, observation: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Foot targets (N, 4, 3) and the vertical load each foot should carry (N, 4), N."""
-        state, goal, privileged = (np.atleast_2d(observation[k]).astype(np.float64) for k in ("state", "goal", "privileged"))
+        state, goal, privileged = (
+            np.atleast_2d(observation[k]).astype(np.float64) for k in ("state", "goal", "privileged")
+        )
         gait = np.argmax(goal[:, 3:], axis=1)
         command = goal[:, :3]
         duty, frequency = self._duty[gait][:, None], self._frequency[gait][:, None]
@@ -129,11 +90,14 @@ class ReferenceController:
         gravity = state[:, 3:6]
 
         nominal = np.zeros((len(state), 4, 3))
-        nominal[:, :, :2] = self._nominal_xy
+        nominal[:, :, :2] = NOMINAL_FOOT_XY
         # planar foot velocity relative to the trunk: v_xy + wz x r
         foot_vel = np.stack(
-            [command[:, None, 0] - command[:, None, 2] * nominal[:, :, 1],
-             command[:, None, 1] + command[:, None, 2] * nominal[:, :, 0]], axis=-1
+            [
+                command[:, None, 0] - command[:, None, 2] * nominal[:, :, 1],
+                command[:, None, 1] + command[:, None, 2] * nominal[:, :, 0],
+            ],
+            axis=-1,
         )
         stance_time = duty / frequency
         stride = self.stride_gain * foot_vel * stance_time[..., None]
@@ -154,7 +118,8 @@ class ReferenceController:
         rate = state[:, 0:3] / ANG_VEL_SCALE
         tilt = -(gravity[:, None, 0] * nominal[:, :, 0] + gravity[:, None, 1] * nominal[:, :, 1])
         tilt_rate = rate[:, None, 1] * nominal[:, :, 0] - rate[:, None, 0] * nominal[:, :, 1]
-        depth = self.stance_depth + push - height - self.attitude_gain * tilt + self.attitude_damping * tilt_rate
+        correction = (self.attitude_damping * tilt_rate - self.attitude_gain * tilt) * in_stance
+        depth = self.stance_depth + push - height + correction
 
         targets = nominal.copy()
         targets[:, :, :2] += offset
@@ -170,4 +135,3 @@ class ReferenceController:
 def reference_controller() -> ReferenceController:
     """The reference controller with default gains (what ``dmloco demo`` runs)."""
     return ReferenceController()
-

@@ -5,8 +5,8 @@ Without a display, ``import dmloco_gym`` selects ``MUJOCO_GL=egl`` (unless alrea
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import mujoco
 import numpy as np

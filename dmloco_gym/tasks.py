@@ -7,8 +7,9 @@ changes the goal by hand (transitions, language, teleoperation).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

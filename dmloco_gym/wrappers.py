@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -46,7 +47,8 @@ def history_space(space: spaces.Dict, length: int, keys: Sequence[str] = HISTORY
     for key in keys:
         box = space[key]
         out[key] = spaces.Box(
-            np.repeat(np.minimum(box.low, 0)[None], length, 0), np.repeat(np.maximum(box.high, 0)[None], length, 0),
+            np.repeat(np.minimum(box.low, 0)[None], length, 0),
+            np.repeat(np.maximum(box.high, 0)[None], length, 0),
             dtype=box.dtype,
         )
     return spaces.Dict(out)

@@ -6,8 +6,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
-import dmloco_gym  # noqa: E402,F401
 import pytest  # noqa: E402
+
+import dmloco_gym  # noqa: E402,F401
 
 try:
     import torch  # noqa: E402

@@ -75,7 +75,7 @@ def test_fall_is_terminated_with_reason():
     env.reset(seed=0)
     # fold every leg: the trunk drops onto the ground
     fold = np.tile([0.0, 1.0, 1.0], 4)
-    for step in range(200):
+    for _ in range(200):
         _, r, terminated, truncated, info = env.step(fold)
         if terminated:
             break

@@ -7,10 +7,9 @@ import pytest
 
 from dmloco_gym.cli import main
 from dmloco_gym.evaluation import Rollouts, episode_metrics, evaluate_transition, evaluate_velocity
-from dmloco_gym.gaits import GAITS
 from dmloco_gym.metrics import contact_schedule
 from dmloco_gym.policies import as_batch_policy, load_policy
-from dmloco_gym.reference import leg_fk, leg_ik
+from dmloco_gym.robots.kinematics import leg_fk, leg_ik
 
 KEYS = {"success_rate", "tracking_mse", "yaw_mse", "gait_accuracy", "episodes"}
 
@@ -23,8 +22,16 @@ def _records(contacts, fall_at=None, speed_error=0.1):
     command = np.zeros((steps, n, 3))
     velocity = np.zeros((steps, n, 3))
     velocity[..., 0] = speed_error
-    return Rollouts(contacts[:, None], velocity, np.zeros((steps, n, 3)), command,
-                    np.zeros((steps, n), dtype=int), alive, np.array([fall_at is not None]), np.array([""], dtype=object))
+    return Rollouts(
+        contacts[:, None],
+        velocity,
+        np.zeros((steps, n, 3)),
+        command,
+        np.zeros((steps, n), dtype=int),
+        alive,
+        np.array([fall_at is not None]),
+        np.array([""], dtype=object),
+    )
 
 
 def test_episode_metrics_success_rules():
@@ -72,7 +79,10 @@ def test_cli_evaluate_writes_json(tmp_path, capsys):
 
 def test_cli_demo_writes_video_and_diagram(tmp_path):
     video, diagram = tmp_path / "demo.gif", tmp_path / "gait.png"
-    assert main(["demo", "--task", "bound", "--seconds", "0.2", "--video", str(video), "--gait-diagram", str(diagram)]) == 0
+    assert (
+        main(["demo", "--task", "bound", "--seconds", "0.2", "--video", str(video), "--gait-diagram", str(diagram)])
+        == 0
+    )
     assert video.stat().st_size > 0 and diagram.read_bytes()[:4] == b"\x89PNG"
 
 

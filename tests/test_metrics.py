@@ -35,6 +35,8 @@ def test_gait_accuracy_batched_and_per_step_commands():
 
 
 def test_tracking_errors():
-    planar, yaw = tracking_errors(np.array([[1.0, 0.5, 0.0]]), np.array([[0.0, 0.0, 0.2]]), np.array([[0.5, 0.0, -0.1]]))
+    planar, yaw = tracking_errors(
+        np.array([[1.0, 0.5, 0.0]]), np.array([[0.0, 0.0, 0.2]]), np.array([[0.5, 0.0, -0.1]])
+    )
     np.testing.assert_allclose(planar, [0.5])
     np.testing.assert_allclose(yaw, [0.09])

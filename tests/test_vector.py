@@ -50,8 +50,13 @@ def test_next_step_autoreset_and_truncation():
 
 
 def test_same_step_autoreset_reports_final_obs():
-    venv = gym.make_vec("DMLoco-Trot-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                        max_episode_steps=3, autoreset_mode=AutoresetMode.SAME_STEP)
+    venv = gym.make_vec(
+        "DMLoco-Trot-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=3,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+    )
     venv.reset(seed=0)
     for _ in range(3):
         obs, _, _, truncated, info = venv.step(np.zeros((2, 12)))
@@ -63,8 +68,14 @@ def test_same_step_autoreset_reports_final_obs():
 def test_sb3_adapter_bootstraps_only_time_limits():
     from stable_baselines3.common.env_checker import check_env  # noqa: F401  (import works)
 
-    venv = gym.make_vec("DMLoco-Trot-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                        max_episode_steps=4, autoreset_mode=AutoresetMode.SAME_STEP, randomize=False)
+    venv = gym.make_vec(
+        "DMLoco-Trot-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=4,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        randomize=False,
+    )
     env = SB3VecEnv(venv)
     obs = env.reset()
     assert obs["state"].shape == (2, 42)
@@ -91,8 +102,9 @@ def test_frame_history_single_env():
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_vector_history_clears_on_autoreset(mode):
-    venv = gym.make_vec("DMLoco-Trot-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                        max_episode_steps=3, autoreset_mode=mode)
+    venv = gym.make_vec(
+        "DMLoco-Trot-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3, autoreset_mode=mode
+    )
     env = VectorFrameHistory(venv, length=5)
     env.reset(seed=0)
     steps = 3 if mode == AutoresetMode.SAME_STEP else 4

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,7 @@ class AliengoConfig:
         object.__setattr__(self, "_task", self._make_task())
 
     @classmethod
-    def from_kwargs(cls, **kwargs: Any) -> "AliengoConfig":
+    def from_kwargs(cls, **kwargs: Any) -> AliengoConfig:
         """Build from keyword arguments, naming any unknown one."""
         known = {f.name for f in fields(cls) if f.init}
         unknown = sorted(set(kwargs) - known)
@@ -73,9 +74,14 @@ class AliengoConfig:
     def _make_task(self) -> Task:
         if self.task == "transition":
             return TransitionTask(switch_time=self.switch_time)
-        task_kwargs = {} if isinstance(self.task, Task) else {
-            "command_sampling": self.command_sampling, "resample_interval": self.resample_interval,
-        }
+        task_kwargs = (
+            {}
+            if isinstance(self.task, Task)
+            else {
+                "command_sampling": self.command_sampling,
+                "resample_interval": self.resample_interval,
+            }
+        )
         return make_task(self.task, gait=self.gait if self.task == "velocity" else None, **task_kwargs)
 
     @property

@@ -10,9 +10,10 @@ seed ``s`` reproduces single envs seeded ``s, s + 1, ...`` exactly.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -23,6 +24,7 @@ from dmloco_gym.math import projected_gravity, world_to_yaw_frame, yaw_from_quat
 from dmloco_gym.randomization import MAX_DELAY_STEPS, DomainRandomization, apply_to_model
 from dmloco_gym.rewards import compute_rewards, resolve_scales
 from dmloco_gym.robots import aliengo
+from dmloco_gym.robots.kinematics import NOMINAL_FOOT_XY
 from dmloco_gym.tasks import EpisodeGoals, Task
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -53,7 +55,13 @@ contacts (4)."""
 
 # Uniform observation noise at obs_noise = 1 (on the scaled state, legged_gym's levels).
 STATE_NOISE: np.ndarray = np.concatenate(
-    [np.full(3, 0.2 * ANG_VEL_SCALE), np.full(3, 0.05), np.full(12, 0.01), np.full(12, 1.5 * JOINT_VEL_SCALE), np.zeros(12)]
+    [
+        np.full(3, 0.2 * ANG_VEL_SCALE),
+        np.full(3, 0.05),
+        np.full(12, 0.01),
+        np.full(12, 1.5 * JOINT_VEL_SCALE),
+        np.zeros(12),
+    ]
 )
 
 OBS_BOUND: float = 100.0
@@ -102,8 +110,14 @@ class StepQuantities:
     never triggers the computation of what only it needs.
     """
 
-    def __init__(self, batch: "AliengoBatch", state: np.ndarray, sensordata: np.ndarray, action: np.ndarray,
-                 previous_action: np.ndarray) -> None:
+    def __init__(
+        self,
+        batch: AliengoBatch,
+        state: np.ndarray,
+        sensordata: np.ndarray,
+        action: np.ndarray,
+        previous_action: np.ndarray,
+    ) -> None:
         self.num_envs = state.shape[0]
         self.state, self.sensordata = state, sensordata
         self.action, self.previous_action = action, previous_action
@@ -222,11 +236,6 @@ class StepQuantities:
 FOOT_RADIUS: float = 0.0265
 """Radius of the foot spheres, metres: the height of a foot centre standing on the ground."""
 
-NOMINAL_FEET: np.ndarray = aliengo.HIP_POSITIONS[:, :2] + np.array(
-    [[0.0, s * aliengo.LEG_LINKS["hip_offset"]] for s in (1, -1, 1, -1)]
-)
-"""Nominal planar foot positions under the hips (4, 2), metres."""
-
 
 def swing_profile(foot_phase: np.ndarray, duty: np.ndarray, height: np.ndarray) -> np.ndarray:
     """Swing height above the ground: 0 in stance, a half sine of ``height`` over the swing."""
@@ -242,9 +251,9 @@ def raibert_targets(command: np.ndarray, foot_phase: np.ndarray, frequency: np.n
     behind at lift-off (Walk-These-Ways), where ``v_foot = v_xy + wz x r_nominal``.
     """
     shift = (np.abs(1.0 - 2.0 * np.mod(foot_phase, 1.0)) - 0.5) * (0.5 / frequency[:, None])
-    vx = command[:, None, 0] - command[:, None, 2] * NOMINAL_FEET[None, :, 1]
-    vy = command[:, None, 1] + command[:, None, 2] * NOMINAL_FEET[None, :, 0]
-    targets = np.broadcast_to(NOMINAL_FEET, (command.shape[0], 4, 2)).copy()
+    vx = command[:, None, 0] - command[:, None, 2] * NOMINAL_FOOT_XY[None, :, 1]
+    vy = command[:, None, 1] + command[:, None, 2] * NOMINAL_FOOT_XY[None, :, 0]
+    targets = np.broadcast_to(NOMINAL_FOOT_XY, (command.shape[0], 4, 2)).copy()
     targets[:, :, 0] += shift * vx
     targets[:, :, 1] += shift * vy
     return targets
@@ -376,8 +385,9 @@ class AliengoBatch:
             self._next_change[i] = self._pending[i][0].step if self._pending[i] else np.iinfo(np.int64).max
 
     # -- reset ------------------------------------------------------------------------------
-    def reset(self, indices: Sequence[int], rngs: Sequence[np.random.Generator],
-              options: Mapping[str, Any] | None = None) -> None:
+    def reset(
+        self, indices: Sequence[int], rngs: Sequence[np.random.Generator], options: Mapping[str, Any] | None = None
+    ) -> None:
         """Start new episodes for robots ``indices``, each drawing from its own generator."""
         for i, rng in zip(indices, rngs):
             self._reset_one(int(i), rng, dict(options or {}))
@@ -424,8 +434,15 @@ class AliengoBatch:
         self._targets[:, 0] = aliengo.DEFAULT_POSE + self.action_scales * action
         control = self._targets[np.arange(self.num_envs)[:, None], self._delay_index]
         self._pool.rollout(
-            self.models, self._datas, self.state, np.ascontiguousarray(control), skip_checks=True,
-            nstep=aliengo.DECIMATION, control_spec=CONTROL_SPEC, state=self._out_state, sensordata=self._out_sensor,
+            self.models,
+            self._datas,
+            self.state,
+            np.ascontiguousarray(control),
+            skip_checks=True,
+            nstep=aliengo.DECIMATION,
+            control_spec=CONTROL_SPEC,
+            state=self._out_state,
+            sensordata=self._out_sensor,
         )
         self.state = self._out_state[:, -1].copy()
         self.sensordata = self._out_sensor[:, -1].copy()

@@ -54,9 +54,7 @@ HIP_POSITIONS: np.ndarray = np.array(
 
 BASE_BODY = "base"
 FLOOR_GEOM = "floor"
-FALL_BODIES: tuple[str, ...] = (BASE_BODY,) + tuple(
-    f"{foot}_{link}" for foot in FEET for link in ("hip", "thigh")
-)
+FALL_BODIES: tuple[str, ...] = (BASE_BODY,) + tuple(f"{foot}_{link}" for foot in FEET for link in ("hip", "thigh"))
 """Bodies whose contact with the ground is a fall: trunk, hips and thighs."""
 COLLISION_BODIES: tuple[str, ...] = tuple(f"{foot}_calf" for foot in FEET)
 """Bodies whose contact with the ground is an (undesired, non-fatal) collision: the calves."""
@@ -80,9 +78,7 @@ def _sensor_table() -> list[tuple[str, int, dict]]:
     for foot in FEET:
         table.append((f"{foot}_pos", 3, dict(type=sens.mjSENS_FRAMEPOS, objtype=site, objname=f"{foot}_site")))
     for foot in FEET:
-        table.append(
-            (f"{foot}_vel", 3, dict(type=sens.mjSENS_FRAMELINVEL, objtype=site, objname=f"{foot}_site"))
-        )
+        table.append((f"{foot}_vel", 3, dict(type=sens.mjSENS_FRAMELINVEL, objtype=site, objname=f"{foot}_site")))
     for foot in FEET:
         table.append(
             (
@@ -114,7 +110,13 @@ def _sensor_table() -> list[tuple[str, int, dict]]:
             )
         )
     for joint in JOINT_NAMES:
-        table.append((f"{joint}_torque", 1, dict(type=sens.mjSENS_ACTUATORFRC, objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=joint)))
+        table.append(
+            (
+                f"{joint}_torque",
+                1,
+                dict(type=sens.mjSENS_ACTUATORFRC, objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=joint),
+            )
+        )
     return table
 
 
@@ -186,13 +188,21 @@ def build_spec(kp: float = KP, kd: float = KD, visual: bool = True) -> mujoco.Mj
 
 def _add_ground_and_lights(spec: mujoco.MjSpec) -> None:
     spec.add_texture(
-        name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.85, 0.87, 0.9], rgb2=[0.7, 0.73, 0.78], width=256, height=256,
+        name="grid",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.85, 0.87, 0.9],
+        rgb2=[0.7, 0.73, 0.78],
+        width=256,
+        height=256,
     )
     material = spec.add_material(name="grid", texrepeat=[1, 1], texuniform=True)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
     spec.worldbody.add_geom(
-        name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material="grid",
+        name=FLOOR_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0, 0, 0.05],
+        material="grid",
         friction=[1.0, 0.005, 0.0001],
     )
     spec.worldbody.add_light(pos=[0, 0, 4], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
