@@ -1,0 +1,17 @@
+"""DMLoco algorithms: gait experts, the diffusion policy, DPPO finetuning, language goals.
+
+Importing the package registers its named policies with ``dmloco_gym.policies`` (``expert-trot``,
+``expert-bound``, ``expert-pace``, ``expert-pronk``, ...), for ``dmloco evaluate``.
+"""
+
+from functools import partial
+
+from dmloco_gym.gaits import GAITS
+from dmloco_gym.policies import register_policy
+
+from dmloco_algos.experts import ExpertConfig, ExpertPolicy, load_expert, train_expert
+
+for _gait in GAITS:
+    register_policy(f"expert-{_gait}", partial(load_expert, _gait))
+
+__all__ = ["ExpertConfig", "ExpertPolicy", "load_expert", "train_expert"]

@@ -10,6 +10,13 @@ import os
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
+from pathlib import Path
+
+DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
+"""The repository's ``datasets/`` folder: Minari's default here, unless MINARI_DATASETS_PATH is set."""
+if DATASETS_DIR.is_dir():
+    os.environ.setdefault("MINARI_DATASETS_PATH", str(DATASETS_DIR))
+
 from dmloco_gym.gaits import FEET, GAIT_TABLE, GAITS, make_goal
 from dmloco_gym.registration import ENV_IDS, register_envs
 

@@ -32,14 +32,14 @@ class BatchPolicy(Protocol):
     def reset(self, mask: np.ndarray | None = None) -> None: ...
 
 
-POLICY_REGISTRY: dict[str, str] = {
+POLICY_REGISTRY: dict[str, str | Callable[[], Any]] = {
     "reference": "dmloco_gym.reference:reference_controller",
 }
-"""Policy name -> ``"module:function"`` returning a policy."""
+"""Policy name -> ``"module:function"`` (or a function) returning a policy."""
 
 
-def register_policy(name: str, entry_point: str) -> None:
-    """Make ``name`` loadable by :func:`load_policy` (``entry_point`` is ``"module:function"``)."""
+def register_policy(name: str, entry_point: str | Callable[[], Any]) -> None:
+    """Make ``name`` loadable by :func:`load_policy`: ``"module:function"`` or a zero-argument function."""
     POLICY_REGISTRY[name] = entry_point
 
 
@@ -55,8 +55,11 @@ def load_policy(name_or_path: str) -> BatchPolicy:
     """A policy by registered name (see :data:`POLICY_REGISTRY`) or from an SB3 ``.zip`` file."""
     names = _known_names()
     if name_or_path in POLICY_REGISTRY:
-        module, function = POLICY_REGISTRY[name_or_path].split(":")
-        return as_batch_policy(getattr(importlib.import_module(module), function)())
+        entry = POLICY_REGISTRY[name_or_path]
+        if isinstance(entry, str):
+            module, function = entry.split(":")
+            entry = getattr(importlib.import_module(module), function)
+        return as_batch_policy(entry())
     path = Path(name_or_path)
     if path.suffix == ".zip" and path.exists():
         from stable_baselines3 import PPO

@@ -1,0 +1,245 @@
+"""Minari expert datasets: collected from the gait experts, filtered, written offline.
+
+``dmloco collect`` builds ``dmloco/aliengo-<gait>-expert-v0`` for each gait and the combined
+``dmloco/aliengo-multigait-expert-v0``. Observations are the policy-facing single frames
+(``state``, ``goal``); the expert itself saw the privileged signals too. Per-step infos carry the
+gait label, the command, foot contacts, base velocities and the episode's randomization values.
+
+Filter: an episode is kept only if it lasted the full 10 s without a fall and followed its gait
+(gait accuracy >= :data:`KEEP_GAIT_ACCURACY` by :mod:`dmloco_gym.metrics`).
+
+Datasets live under ``datasets/`` of this repository (``dmloco_gym`` points
+``MINARI_DATASETS_PATH`` there unless the user set it).
+"""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from dmloco_gym.evaluation import Rollouts, episode_metrics, make_eval_env
+from dmloco_gym.gaits import GAITS, gait_index
+from dmloco_gym.policies import BatchPolicy, as_batch_policy
+from dmloco_gym.registration import EPISODE_STEPS
+
+NAMESPACE = "dmloco"
+KEEP_GAIT_ACCURACY: float = 0.9
+"""Episodes whose gait accuracy is below this are dropped."""
+POLICY_KEYS: tuple[str, ...] = ("state", "goal")
+INFO_KEYS: tuple[str, ...] = ("gait", "command", "foot_contact", "base_lin_vel", "base_ang_vel")
+
+
+def dataset_id(gait: str) -> str:
+    """``dmloco/aliengo-<gait>-expert-v0`` (``gait="multigait"`` for the combined one)."""
+    if gait != "multigait":
+        gait_index(gait)
+    return f"{NAMESPACE}/aliengo-{gait}-expert-v0"
+
+
+@dataclass
+class Episode:
+    """One recorded episode: observations (T+1), actions (T), rewards, flags and infos (T+1)."""
+
+    seed: int
+    observations: dict[str, np.ndarray]
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminations: np.ndarray
+    truncations: np.ndarray
+    infos: dict[str, Any]
+
+    def to_buffer(self, episode_id: int):
+        from minari.data_collector import EpisodeBuffer
+
+        return EpisodeBuffer(
+            id=episode_id, seed=self.seed, observations=self.observations, actions=self.actions,
+            rewards=list(self.rewards), terminations=list(self.terminations), truncations=list(self.truncations),
+            infos=self.infos,
+        )
+
+
+def record_episodes(policy: BatchPolicy, env_id: str, num_envs: int, seed: int, steps: int = EPISODE_STEPS,
+                    keep_gait_accuracy: float = KEEP_GAIT_ACCURACY) -> tuple[list[Episode], np.ndarray]:
+    """Run ``num_envs`` episodes at once; returns the episodes and which ones pass the filter."""
+    env = make_eval_env(env_id, num_envs, policy)
+    observation, info = env.reset(seed=seed)
+    policy.reset(None)
+    frames = {key: [observation[key]] for key in POLICY_KEYS}
+    infos = [_info_frame(info)]
+    actions, rewards, terms, truncs = [], [], [], []
+    alive = np.ones(num_envs, dtype=bool)
+    alive_steps = []
+    for _ in range(steps):
+        action = policy(observation)
+        observation, reward, terminated, truncated, info = env.step(action)
+        for key in POLICY_KEYS:
+            frames[key].append(observation[key])
+        infos.append(_info_frame(info))
+        actions.append(action)
+        rewards.append(reward)
+        terms.append(terminated)
+        truncs.append(truncated)
+        alive &= ~terminated
+        alive_steps.append(alive.copy())
+    env.close()
+    stacked = {key: np.stack(values, axis=1) for key, values in frames.items()}  # (N, T+1, ...)
+    info_arrays = _stack_infos(infos)
+    records = Rollouts(
+        contacts=info_arrays["foot_contact"][:, 1:].swapaxes(0, 1), base_lin_vel=info_arrays["base_lin_vel"][:, 1:].swapaxes(0, 1),
+        base_ang_vel=info_arrays["base_ang_vel"][:, 1:].swapaxes(0, 1), command=info_arrays["command"][:, 1:].swapaxes(0, 1),
+        gait=info_arrays["gait"][:, 1:].swapaxes(0, 1), alive=np.stack(alive_steps), terminated=~alive,
+        termination_reason=np.full(num_envs, "", dtype=object),
+    )
+    metrics = episode_metrics(records)
+    keep = alive & (metrics["gait_accuracy"] >= keep_gait_accuracy)
+    actions_arr, rewards_arr = np.stack(actions, axis=1), np.stack(rewards, axis=1)
+    terms_arr, truncs_arr = np.stack(terms, axis=1), np.stack(truncs, axis=1)
+    episodes = [
+        Episode(
+            seed=seed + i,
+            observations={key: values[i].astype(np.float32) for key, values in stacked.items()},
+            actions=actions_arr[i].astype(np.float32), rewards=rewards_arr[i], terminations=terms_arr[i],
+            truncations=truncs_arr[i] | (np.arange(steps) == steps - 1) & ~terms_arr[i],
+            infos=_index_tree(info_arrays, i),
+        )
+        for i in range(num_envs)
+    ]
+    return episodes, keep
+
+
+def _info_frame(info: dict[str, Any]) -> dict[str, Any]:
+    frame = {key: np.asarray(info[key]) for key in INFO_KEYS}
+    frame["randomization"] = {key: np.asarray(value) for key, value in info["randomization"].items() if not key.startswith("_")}
+    return frame
+
+
+def _stack_infos(frames: list[dict[str, Any]]) -> dict[str, Any]:
+    """List over time of {key: (N, ...)} -> {key: (N, T+1, ...)} (nested dicts too)."""
+    out: dict[str, Any] = {}
+    for key, value in frames[0].items():
+        if isinstance(value, dict):
+            out[key] = _stack_infos([frame[key] for frame in frames])
+        else:
+            out[key] = np.stack([frame[key] for frame in frames], axis=1)
+    return out
+
+
+def _index_tree(tree: dict[str, Any], i: int) -> dict[str, Any]:
+    return {key: _index_tree(value, i) if isinstance(value, dict) else value[i] for key, value in tree.items()}
+
+
+def collect_gait(policy: Any, gait: str, episodes: int, seed: int = 0, batch: int = 64, max_attempts: int = 4,
+                 progress: Callable[[int], None] | None = None, steps: int = EPISODE_STEPS,
+                 keep_gait_accuracy: float = KEEP_GAIT_ACCURACY) -> tuple[list[Episode], int]:
+    """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run."""
+    policy = as_batch_policy(policy)
+    kept: list[Episode] = []
+    run = 0
+    while len(kept) < episodes and run < max_attempts * episodes:
+        n = min(batch, max(episodes - len(kept), 8))
+        recorded, keep = record_episodes(policy, f"DMLoco-{gait.capitalize()}-v0", n,
+                                         seed + 1000 * gait_index(gait) + run, steps, keep_gait_accuracy)
+        kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
+        run += n
+        if progress is not None:
+            progress(n)
+    if len(kept) < episodes:
+        raise RuntimeError(
+            f"only {len(kept)} of {run} {gait} episodes passed the filter (no fall, gait accuracy >= "
+            f"{keep_gait_accuracy}); {episodes} were asked for: the policy is not good enough"
+        )
+    return kept[:episodes], run
+
+
+def code_permalink() -> str:
+    """This module at the current git commit (or the package version outside a checkout)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        return f"dmloco_algos/datasets.py@{commit}"
+    except (OSError, subprocess.CalledProcessError):
+        from dmloco_gym import __version__
+
+        return f"dmloco_algos/datasets.py@dmloco-gym-{__version__}"
+
+
+def write_dataset(name: str, episodes: Sequence[Episode], env_id: str, algorithm: str, description: str):
+    """Write episodes as a Minari dataset ``name`` (replacing an older copy); returns it."""
+    import minari
+
+    if name in minari.list_local_datasets():
+        minari.delete_dataset(name)
+    env = gym.make(env_id)
+    dataset = minari.create_dataset_from_buffers(
+        dataset_id=name, buffer=[episode.to_buffer(i) for i, episode in enumerate(episodes)], env=env.spec,
+        eval_env=env.spec, algorithm_name=algorithm, author="DMLoco-Gym", author_email="the DMLoco-Gym issue tracker",
+        code_permalink=code_permalink(),
+        description=description, data_format="hdf5", observation_space=_policy_space(env),
+        action_space=env.action_space,
+    )
+    env.close()
+    return dataset
+
+
+def _policy_space(env: gym.Env) -> gym.spaces.Dict:
+    return gym.spaces.Dict({key: env.observation_space[key] for key in POLICY_KEYS})
+
+
+def describe(gaits: Sequence[str], episodes: int, algorithm: str, steps: int = EPISODE_STEPS) -> str:
+    return (
+        f"Aliengo ({', '.join(gaits)}) expert demonstrations from DMLoco-Gym: {episodes} complete "
+        f"{steps * 0.02:g} s episodes at 50 Hz, "
+        f"commands uniform in vx [-1, 1], vy [-0.6, 0.6] m/s, wz [-0.5, 0.5] rad/s, domain randomization on. "
+        f"Collected with {algorithm}. Kept only episodes without a fall whose gait accuracy is >= {KEEP_GAIT_ACCURACY}. "
+        f"Observations: policy-facing frames 'state' (42) and 'goal' (7); infos: gait, command, foot_contact, "
+        f"base_lin_vel, base_ang_vel, randomization."
+    )
+
+
+def collect(policies: dict[str, Any], episodes_per_gait: int, seed: int = 0, algorithm: str = "gait experts",
+            progress: Callable[[int], None] | None = None, names: dict[str, str] | None = None,
+            steps: int = EPISODE_STEPS, keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
+            per_gait: bool = True) -> dict[str, Any]:
+    """Build the per-gait datasets and the combined one; returns {dataset id: dataset}.
+
+    :param policies: gait -> the policy that demonstrates it.
+    :param names: gait (and ``"multigait"``) -> dataset id, default :func:`dataset_id`.
+    :param per_gait: also write one dataset per gait (else only the combined one).
+    """
+    names = names or {gait: dataset_id(gait) for gait in list(policies) + ["multigait"]}
+    out, everything = {}, []
+    for gait, policy in policies.items():
+        kept, _ = collect_gait(policy, gait, episodes_per_gait, seed, progress=progress, steps=steps,
+                               keep_gait_accuracy=keep_gait_accuracy)
+        everything.extend(kept)
+        if not per_gait:
+            continue
+        out[names[gait]] = write_dataset(names[gait], kept, f"DMLoco-{gait.capitalize()}-v0", algorithm,
+                                         describe([gait], len(kept), algorithm, steps))
+    out[names["multigait"]] = write_dataset(names["multigait"], everything, "DMLoco-MultiGait-v0", algorithm,
+                                            describe(list(policies), len(everything), algorithm, steps))
+    return out
+
+
+def load(name: str):
+    """``minari.load_dataset(name)`` with an error that names the file and the rebuild command."""
+    import minari
+    from minari.storage import get_dataset_path
+
+    path = Path(get_dataset_path(name))
+    rebuild = "dmloco collect" if "sample" not in name else "dmloco collect --sample"
+    if not path.exists():
+        raise FileNotFoundError(f"dataset {name!r} not found under {path.parent}; rebuild it with `{rebuild}`")
+    try:
+        dataset = minari.load_dataset(name)
+        next(dataset.iterate_episodes())  # reads the data file: a damaged copy fails here
+        return dataset
+    except Exception as error:  # h5py / json errors of a damaged copy
+        files = sorted(str(p) for p in path.rglob("*") if p.is_file())
+        raise OSError(f"dataset {name!r} is corrupt ({error}); files: {files}; rebuild it with `{rebuild}`") from error
+

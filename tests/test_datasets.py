@@ -1,0 +1,66 @@
+"""Minari datasets: the committed sample round-trips; collection filters; bad data is named."""
+
+import json
+
+import minari
+import numpy as np
+import pytest
+
+from dmloco_algos import datasets
+from dmloco_algos.commands import SAMPLE_ID
+from dmloco_gym.reference import ReferenceController
+
+
+def test_committed_sample_loads_offline_with_metadata_and_infos():
+    dataset = datasets.load(SAMPLE_ID)
+    assert dataset.total_episodes == 4
+    episode = next(dataset.iterate_episodes())
+    steps = len(episode.actions)
+    assert episode.observations["state"].shape == (steps + 1, 42)
+    assert episode.observations["goal"].shape == (steps + 1, 7)
+    for key in ("gait", "command", "foot_contact", "base_lin_vel", "randomization"):
+        assert key in episode.infos
+    assert set(episode.infos["randomization"]) >= {"kp_factor", "friction", "added_mass"}
+    # the goal the policy saw is the command and gait in the infos
+    np.testing.assert_allclose(episode.observations["goal"][:, :3], episode.infos["command"], atol=1e-6)
+    metadata = dataset.storage.metadata
+    assert metadata["author"] and metadata["description"] and metadata["code_permalink"]
+    env = dataset.recover_environment()
+    assert env.spec.id == "DMLoco-MultiGait-v0"
+    assert set(env.observation_space.spaces) == {"state", "goal"}
+    assert dataset.recover_environment(eval_env=True).spec.id == "DMLoco-MultiGait-v0"
+
+
+def test_collection_keeps_only_complete_on_gait_episodes(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    policy = ReferenceController()
+    episodes, keep = datasets.record_episodes(policy, "DMLoco-Bound-v0", 6, seed=0, steps=120, keep_gait_accuracy=0.0)
+    fell = np.array([e.terminations.any() for e in episodes])
+    np.testing.assert_array_equal(keep, ~fell)
+
+    def fold(obs):
+        return np.tile([0.0, 1.0, 1.0], (len(obs["state"]), 4))
+
+    with pytest.raises(RuntimeError, match="passed the filter"):
+        datasets.collect_gait(fold, "trot", 2, steps=60, max_attempts=1)
+
+    out = datasets.collect({"pronk": policy}, 2, steps=60, keep_gait_accuracy=0.0,
+                           names={"pronk": "dmloco/t-pronk-v0", "multigait": "dmloco/t-all-v0"})
+    assert set(out) == {"dmloco/t-pronk-v0", "dmloco/t-all-v0"}
+    loaded = minari.load_dataset("dmloco/t-all-v0")
+    assert loaded.total_episodes == 2 and loaded.total_steps == 120
+    assert all(not e.terminations.any() and e.truncations[-1] for e in loaded.iterate_episodes())
+
+
+def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="dmloco collect"):
+        datasets.load("dmloco/aliengo-multigait-expert-v0")
+    datasets.collect({"trot": ReferenceController()}, 1, steps=40, keep_gait_accuracy=0.0, per_gait=False,
+                     names={"multigait": "dmloco/broken-v0"})
+    data_file = next((tmp_path / "dmloco" / "broken-v0").rglob("main_data.hdf5"))
+    data_file.write_bytes(b"not hdf5")
+    with pytest.raises(OSError, match="main_data.hdf5"):
+        datasets.load("dmloco/broken-v0")
+    meta = next((tmp_path / "dmloco" / "broken-v0").rglob("metadata.json"))
+    assert json.loads(meta.read_text())  # metadata intact; the error is about the data file
