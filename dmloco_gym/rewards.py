@@ -37,19 +37,21 @@ DEFAULT_REWARD_SCALES: dict[str, float] = {
 GAIT_REWARD_SCALES: dict[str, float] = {
     "tracking_lin_vel": 1.0,
     "tracking_ang_vel": 0.5,
-    "survival": 0.25,
+    # a large survival bonus keeps the per-step reward of a walking robot positive, so that the
+    # shaping penalties never make an early fall the better deal
+    "survival": 1.0,
     "fall": -10.0,
-    "contact_schedule_force": -0.4,
-    "contact_schedule_vel": -0.4,
-    "raibert_placement": -10.0,
-    "swing_height": -30.0,
-    "orientation": -5.0,
+    "contact_schedule_force": -0.2,
+    "contact_schedule_vel": -0.2,
+    "raibert_placement": -5.0,
+    "swing_height": -15.0,
+    "orientation": -2.0,
     "lin_vel_z": -0.2,
-    "ang_vel_xy": -0.05,
+    "ang_vel_xy": -0.02,
     "action_rate": -0.01,
     "torques": -1e-5,
     "joint_limits": -10.0,
-    "collision": -1.0,
+    "collision": -0.25,
 }
 
 REWARD_PRESETS: dict[str, dict[str, float]] = {"tracking": DEFAULT_REWARD_SCALES, "gait": GAIT_REWARD_SCALES}
