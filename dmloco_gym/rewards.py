@@ -35,8 +35,8 @@ DEFAULT_REWARD_SCALES: dict[str, float] = {
 }
 
 GAIT_REWARD_SCALES: dict[str, float] = {
-    "tracking_lin_vel": 1.0,
-    "tracking_ang_vel": 0.5,
+    "tracking_lin_vel": 2.0,
+    "tracking_ang_vel": 1.0,
     # a large survival bonus keeps the per-step reward of a walking robot positive, so that the
     # shaping penalties never make an early fall the better deal
     "survival": 1.0,

@@ -38,7 +38,7 @@ class AliengoEnv(gym.Env):
 
     ## Action Space
     ``Box(-1, 1, (12,))``: joint-position offsets around the default pose, FL, FR, RL, RR legs
-    x (hip, thigh, calf). Target = default + ``action_scale`` (0.5 rad) x action, the hip
+    x (hip, thigh, calf). Target = default + ``action_scale`` (1.0 rad) x action, the hip
     abduction joints scaled by a further ``hip_scale`` (0.5). Torques = Kp (target - q) - Kd
     qdot, clipped to 35.3 / 35.3 / 44.4 N m.
 

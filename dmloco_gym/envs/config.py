@@ -34,7 +34,7 @@ class AliengoConfig:
         :class:`~dmloco_gym.randomization.DomainRandomization`).
     :param kp: nominal PD stiffness, N m/rad (40).
     :param kd: nominal PD damping, N m s/rad (2).
-    :param action_scale: radians of joint target per unit of action (0.5).
+    :param action_scale: radians of joint target per unit of action (1.0).
     :param hip_scale: extra factor on the hip abduction joints' scale (0.5).
     :param privileged_obs: add the ``privileged`` key (base velocity, contacts, gait clock).
     """
@@ -50,7 +50,7 @@ class AliengoConfig:
     randomization: DomainRandomization | None = None
     kp: float = aliengo.KP
     kd: float = aliengo.KD
-    action_scale: float = 0.5
+    action_scale: float = 1.0
     hip_scale: float = 0.5
     privileged_obs: bool = False
     _task: Task = field(init=False, repr=False, compare=False)

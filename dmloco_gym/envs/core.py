@@ -95,7 +95,7 @@ class ActionConfig:
     multiplied by ``hip_scale``. Actions are clipped to ``[-1, 1]``.
     """
 
-    action_scale: float = 0.5
+    action_scale: float = 1.0
     hip_scale: float = 0.5
 
     def scales(self) -> np.ndarray:
