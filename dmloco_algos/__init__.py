@@ -6,10 +6,9 @@ Importing the package registers its named policies with ``dmloco_gym.policies`` 
 
 from functools import partial
 
+from dmloco_algos.experts import ExpertConfig, ExpertPolicy, load_expert, train_expert
 from dmloco_gym.gaits import GAITS
 from dmloco_gym.policies import register_policy
-
-from dmloco_algos.experts import ExpertConfig, ExpertPolicy, load_expert, train_expert
 
 for _gait in GAITS:
     register_policy(f"expert-{_gait}", partial(load_expert, _gait))

@@ -38,8 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     collect.add_argument("--episodes-per-gait", type=int, default=75, help="kept episodes per gait (75 x 4 = 300)")
     collect.add_argument("--policy", default="expert", help="'expert' (expert-<gait> for each gait) or a policy name")
     collect.add_argument("--seed", type=int, default=0)
-    collect.add_argument("--sample", action="store_true",
-                         help=f"the small committed test dataset {SAMPLE_ID}: 1 episode of 2 s per gait")
+    collect.add_argument(
+        "--sample", action="store_true", help=f"the small committed test dataset {SAMPLE_ID}: 1 episode of 2 s per gait"
+    )
     collect.set_defaults(run=run_collect)
 
 
@@ -73,7 +74,9 @@ def run_collect(args: argparse.Namespace) -> int:
 
     gaits = args.gait or list(GAITS)
     policies = {gait: load_policy(f"expert-{gait}" if args.policy == "expert" else args.policy) for gait in gaits}
-    algorithm = "DMLoco-Gym gait experts (PPO residual on the reference controller)" if args.policy == "expert" else args.policy
+    algorithm = (
+        "DMLoco-Gym gait experts (PPO residual on the reference controller)" if args.policy == "expert" else args.policy
+    )
     kwargs = {}
     if args.sample:  # short episodes, no quality filter: a fixture for tests, not training data
         kwargs = dict(names={"multigait": SAMPLE_ID}, steps=100, keep_gait_accuracy=0.0, per_gait=False)

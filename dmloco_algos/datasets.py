@@ -15,15 +15,16 @@ Datasets live under ``datasets/`` of this repository (``dmloco_gym`` points
 from __future__ import annotations
 
 import subprocess
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from dmloco_gym.evaluation import Rollouts, episode_metrics, make_eval_env
-from dmloco_gym.gaits import GAITS, gait_index
+from dmloco_gym.gaits import gait_index
 from dmloco_gym.policies import BatchPolicy, as_batch_policy
 from dmloco_gym.registration import EPISODE_STEPS
 
@@ -57,14 +58,25 @@ class Episode:
         from minari.data_collector import EpisodeBuffer
 
         return EpisodeBuffer(
-            id=episode_id, seed=self.seed, observations=self.observations, actions=self.actions,
-            rewards=list(self.rewards), terminations=list(self.terminations), truncations=list(self.truncations),
+            id=episode_id,
+            seed=self.seed,
+            observations=self.observations,
+            actions=self.actions,
+            rewards=list(self.rewards),
+            terminations=list(self.terminations),
+            truncations=list(self.truncations),
             infos=self.infos,
         )
 
 
-def record_episodes(policy: BatchPolicy, env_id: str, num_envs: int, seed: int, steps: int = EPISODE_STEPS,
-                    keep_gait_accuracy: float = KEEP_GAIT_ACCURACY) -> tuple[list[Episode], np.ndarray]:
+def record_episodes(
+    policy: BatchPolicy,
+    env_id: str,
+    num_envs: int,
+    seed: int,
+    steps: int = EPISODE_STEPS,
+    keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
+) -> tuple[list[Episode], np.ndarray]:
     """Run ``num_envs`` episodes at once; returns the episodes and which ones pass the filter."""
     env = make_eval_env(env_id, num_envs, policy)
     observation, info = env.reset(seed=seed)
@@ -90,9 +102,13 @@ def record_episodes(policy: BatchPolicy, env_id: str, num_envs: int, seed: int, 
     stacked = {key: np.stack(values, axis=1) for key, values in frames.items()}  # (N, T+1, ...)
     info_arrays = _stack_infos(infos)
     records = Rollouts(
-        contacts=info_arrays["foot_contact"][:, 1:].swapaxes(0, 1), base_lin_vel=info_arrays["base_lin_vel"][:, 1:].swapaxes(0, 1),
-        base_ang_vel=info_arrays["base_ang_vel"][:, 1:].swapaxes(0, 1), command=info_arrays["command"][:, 1:].swapaxes(0, 1),
-        gait=info_arrays["gait"][:, 1:].swapaxes(0, 1), alive=np.stack(alive_steps), terminated=~alive,
+        contacts=info_arrays["foot_contact"][:, 1:].swapaxes(0, 1),
+        base_lin_vel=info_arrays["base_lin_vel"][:, 1:].swapaxes(0, 1),
+        base_ang_vel=info_arrays["base_ang_vel"][:, 1:].swapaxes(0, 1),
+        command=info_arrays["command"][:, 1:].swapaxes(0, 1),
+        gait=info_arrays["gait"][:, 1:].swapaxes(0, 1),
+        alive=np.stack(alive_steps),
+        terminated=~alive,
         termination_reason=np.full(num_envs, "", dtype=object),
     )
     metrics = episode_metrics(records)
@@ -103,7 +119,9 @@ def record_episodes(policy: BatchPolicy, env_id: str, num_envs: int, seed: int, 
         Episode(
             seed=seed + i,
             observations={key: values[i].astype(np.float32) for key, values in stacked.items()},
-            actions=actions_arr[i].astype(np.float32), rewards=rewards_arr[i], terminations=terms_arr[i],
+            actions=actions_arr[i].astype(np.float32),
+            rewards=rewards_arr[i],
+            terminations=terms_arr[i],
             truncations=truncs_arr[i] | (np.arange(steps) == steps - 1) & ~terms_arr[i],
             infos=_index_tree(info_arrays, i),
         )
@@ -114,7 +132,9 @@ def record_episodes(policy: BatchPolicy, env_id: str, num_envs: int, seed: int, 
 
 def _info_frame(info: dict[str, Any]) -> dict[str, Any]:
     frame = {key: np.asarray(info[key]) for key in INFO_KEYS}
-    frame["randomization"] = {key: np.asarray(value) for key, value in info["randomization"].items() if not key.startswith("_")}
+    frame["randomization"] = {
+        key: np.asarray(value) for key, value in info["randomization"].items() if not key.startswith("_")
+    }
     return frame
 
 
@@ -133,17 +153,26 @@ def _index_tree(tree: dict[str, Any], i: int) -> dict[str, Any]:
     return {key: _index_tree(value, i) if isinstance(value, dict) else value[i] for key, value in tree.items()}
 
 
-def collect_gait(policy: Any, gait: str, episodes: int, seed: int = 0, batch: int = 64, max_attempts: int = 4,
-                 progress: Callable[[int], None] | None = None, steps: int = EPISODE_STEPS,
-                 keep_gait_accuracy: float = KEEP_GAIT_ACCURACY) -> tuple[list[Episode], int]:
+def collect_gait(
+    policy: Any,
+    gait: str,
+    episodes: int,
+    seed: int = 0,
+    batch: int = 64,
+    max_attempts: int = 4,
+    progress: Callable[[int], None] | None = None,
+    steps: int = EPISODE_STEPS,
+    keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
+) -> tuple[list[Episode], int]:
     """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run."""
     policy = as_batch_policy(policy)
     kept: list[Episode] = []
     run = 0
     while len(kept) < episodes and run < max_attempts * episodes:
         n = min(batch, max(episodes - len(kept), 8))
-        recorded, keep = record_episodes(policy, f"DMLoco-{gait.capitalize()}-v0", n,
-                                         seed + 1000 * gait_index(gait) + run, steps, keep_gait_accuracy)
+        recorded, keep = record_episodes(
+            policy, f"DMLoco-{gait.capitalize()}-v0", n, seed + 1000 * gait_index(gait) + run, steps, keep_gait_accuracy
+        )
         kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
         run += n
         if progress is not None:
@@ -160,7 +189,9 @@ def code_permalink() -> str:
     """This module at the current git commit (or the package version outside a checkout)."""
     root = Path(__file__).resolve().parents[1]
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
         return f"dmloco_algos/datasets.py@{commit}"
     except (OSError, subprocess.CalledProcessError):
         from dmloco_gym import __version__
@@ -176,10 +207,17 @@ def write_dataset(name: str, episodes: Sequence[Episode], env_id: str, algorithm
         minari.delete_dataset(name)
     env = gym.make(env_id)
     dataset = minari.create_dataset_from_buffers(
-        dataset_id=name, buffer=[episode.to_buffer(i) for i, episode in enumerate(episodes)], env=env.spec,
-        eval_env=env.spec, algorithm_name=algorithm, author="DMLoco-Gym", author_email="the DMLoco-Gym issue tracker",
+        dataset_id=name,
+        buffer=[episode.to_buffer(i) for i, episode in enumerate(episodes)],
+        env=env.spec,
+        eval_env=env.spec,
+        algorithm_name=algorithm,
+        author="DMLoco-Gym",
+        author_email="the DMLoco-Gym issue tracker",
         code_permalink=code_permalink(),
-        description=description, data_format="hdf5", observation_space=_policy_space(env),
+        description=description,
+        data_format="hdf5",
+        observation_space=_policy_space(env),
         action_space=env.action_space,
     )
     env.close()
@@ -201,10 +239,17 @@ def describe(gaits: Sequence[str], episodes: int, algorithm: str, steps: int = E
     )
 
 
-def collect(policies: dict[str, Any], episodes_per_gait: int, seed: int = 0, algorithm: str = "gait experts",
-            progress: Callable[[int], None] | None = None, names: dict[str, str] | None = None,
-            steps: int = EPISODE_STEPS, keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
-            per_gait: bool = True) -> dict[str, Any]:
+def collect(
+    policies: dict[str, Any],
+    episodes_per_gait: int,
+    seed: int = 0,
+    algorithm: str = "gait experts",
+    progress: Callable[[int], None] | None = None,
+    names: dict[str, str] | None = None,
+    steps: int = EPISODE_STEPS,
+    keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
+    per_gait: bool = True,
+) -> dict[str, Any]:
     """Build the per-gait datasets and the combined one; returns {dataset id: dataset}.
 
     :param policies: gait -> the policy that demonstrates it.
@@ -214,15 +259,26 @@ def collect(policies: dict[str, Any], episodes_per_gait: int, seed: int = 0, alg
     names = names or {gait: dataset_id(gait) for gait in list(policies) + ["multigait"]}
     out, everything = {}, []
     for gait, policy in policies.items():
-        kept, _ = collect_gait(policy, gait, episodes_per_gait, seed, progress=progress, steps=steps,
-                               keep_gait_accuracy=keep_gait_accuracy)
+        kept, _ = collect_gait(
+            policy, gait, episodes_per_gait, seed, progress=progress, steps=steps, keep_gait_accuracy=keep_gait_accuracy
+        )
         everything.extend(kept)
         if not per_gait:
             continue
-        out[names[gait]] = write_dataset(names[gait], kept, f"DMLoco-{gait.capitalize()}-v0", algorithm,
-                                         describe([gait], len(kept), algorithm, steps))
-    out[names["multigait"]] = write_dataset(names["multigait"], everything, "DMLoco-MultiGait-v0", algorithm,
-                                            describe(list(policies), len(everything), algorithm, steps))
+        out[names[gait]] = write_dataset(
+            names[gait],
+            kept,
+            f"DMLoco-{gait.capitalize()}-v0",
+            algorithm,
+            describe([gait], len(kept), algorithm, steps),
+        )
+    out[names["multigait"]] = write_dataset(
+        names["multigait"],
+        everything,
+        "DMLoco-MultiGait-v0",
+        algorithm,
+        describe(list(policies), len(everything), algorithm, steps),
+    )
     return out
 
 
@@ -242,4 +298,3 @@ def load(name: str):
     except Exception as error:  # h5py / json errors of a damaged copy
         files = sorted(str(p) for p in path.rglob("*") if p.is_file())
         raise OSError(f"dataset {name!r} is corrupt ({error}); files: {files}; rebuild it with `{rebuild}`") from error
-

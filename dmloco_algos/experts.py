@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorWrapper
 
-from dmloco_gym.gaits import GAITS, gait_index
+from dmloco_gym.gaits import gait_index
 from dmloco_gym.reference import ReferenceController
 
 ASSETS = Path(__file__).resolve().parent / "assets" / "experts"
@@ -180,20 +180,39 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
             _load_reward_stats(env, run_dir / "vecnormalize.json")
     else:
         model = PPO(
-            "MultiInputPolicy", env, n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs,
-            learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
-            clip_range=config.clip_range, ent_coef=config.ent_coef, seed=config.seed, device="cpu",
-            tensorboard_log=str(run_dir / "tb"), verbose=0,
-            policy_kwargs=dict(net_arch=dict(pi=config.net_arch, vf=config.net_arch),
-                               activation_fn=torch.nn.ELU, log_std_init=config.log_std_init),
+            "MultiInputPolicy",
+            env,
+            n_steps=config.n_steps,
+            batch_size=config.batch_size,
+            n_epochs=config.n_epochs,
+            learning_rate=config.learning_rate,
+            gamma=config.gamma,
+            gae_lambda=config.gae_lambda,
+            clip_range=config.clip_range,
+            ent_coef=config.ent_coef,
+            seed=config.seed,
+            device="cpu",
+            tensorboard_log=str(run_dir / "tb"),
+            verbose=0,
+            policy_kwargs=dict(
+                net_arch=dict(pi=config.net_arch, vf=config.net_arch),
+                activation_fn=torch.nn.ELU,
+                log_std_init=config.log_std_init,
+            ),
         )
     started = time.time()
 
     def save_state() -> None:
         atomic_save(model, checkpoint)
         _save_reward_stats(env, run_dir / "vecnormalize.json")
-        atomic_write_json({"config": asdict(config), "timesteps": int(model.num_timesteps),
-                           "wall_time_s": wall_before + time.time() - started}, state_path)
+        atomic_write_json(
+            {
+                "config": asdict(config),
+                "timesteps": int(model.num_timesteps),
+                "wall_time_s": wall_before + time.time() - started,
+            },
+            state_path,
+        )
 
     class Checkpoint(BaseCallback):
         def __init__(self) -> None:
@@ -208,8 +227,13 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
 
     remaining = max(0, config.timesteps - model.num_timesteps)
     if remaining:
-        model.learn(total_timesteps=remaining, callback=Checkpoint(), reset_num_timesteps=not resume,
-                    tb_log_name=f"expert_{config.gait}", progress_bar=progress)
+        model.learn(
+            total_timesteps=remaining,
+            callback=Checkpoint(),
+            reset_num_timesteps=not resume,
+            tb_log_name=f"expert_{config.gait}",
+            progress_bar=progress,
+        )
     save_state()
     env.close()
     return checkpoint
@@ -245,7 +269,7 @@ class ExpertPolicy:
         pass
 
     @classmethod
-    def load(cls, path: str | Path, residual_scale: float | None = None) -> "ExpertPolicy":
+    def load(cls, path: str | Path, residual_scale: float | None = None) -> ExpertPolicy:
         from stable_baselines3 import PPO
 
         path = Path(path)
@@ -298,4 +322,3 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
     }
     atomic_write_json(manifest, MANIFEST)
     return target
-

@@ -17,8 +17,8 @@ DATASETS_DIR = Path(__file__).resolve().parents[1] / "datasets"
 if DATASETS_DIR.is_dir():
     os.environ.setdefault("MINARI_DATASETS_PATH", str(DATASETS_DIR))
 
-from dmloco_gym.gaits import FEET, GAIT_TABLE, GAITS, make_goal
-from dmloco_gym.registration import ENV_IDS, register_envs
+from dmloco_gym.gaits import FEET, GAIT_TABLE, GAITS, make_goal  # noqa: E402
+from dmloco_gym.registration import ENV_IDS, register_envs  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -11,11 +11,8 @@ import argparse
 import importlib
 import json
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
-
-import numpy as np
 
 COMMAND_MODULES: tuple[str, ...] = ("dmloco_gym.cli", "dmloco_algos.commands")
 
@@ -56,82 +53,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_demo(args: argparse.Namespace) -> int:
     """Run one episode of ``args.task`` with ``args.policy`` and print metrics while it runs."""
-    import gymnasium as gym
-    from rich.console import Console
-    from rich.live import Live
-    from rich.table import Table
-
     import dmloco_gym  # noqa: F401  (registers the envs)
-    from dmloco_gym.gaits import GAITS
-    from dmloco_gym.metrics import WINDOW, recognise_gait
+    from dmloco_gym.live import drive, make_live_env, save_outputs
     from dmloco_gym.policies import load_policy
-    from dmloco_gym.wrappers import FrameHistory
 
     policy = load_policy(args.policy)
-    render = "rgb_array" if args.video else None
-    env = gym.make(
-        TASK_IDS[args.task],
-        privileged_obs=bool(policy.privileged_obs),
-        randomize=not args.no_randomize,
-        render_mode=render,
-        max_episode_steps=int(round(args.seconds * 50)),
+    env = make_live_env(
+        TASK_IDS[args.task], policy, args.seconds, render=bool(args.video), randomize=not args.no_randomize
     )
-    if policy.history_length:
-        env = FrameHistory(env, policy.history_length)
     options = {"command": tuple(args.command)} if args.command else None
-    observation, info = env.reset(seed=args.seed, options=options)
-    policy.reset(None)
-    frames, contacts, desired, errors = [], [], [], []
-    console = Console()
-
-    def table(step: int, info: dict) -> Table:
-        grid = Table(title=f"dmloco demo: {args.task} with {args.policy}", show_header=False)
-        recent = np.array(contacts[-WINDOW:])
-        seen = recognise_gait(recent)[-1] if len(recent) >= WINDOW else -1
-        grid.add_row("time", f"{step * 0.02:5.2f} s")
-        grid.add_row("command (vx, vy, wz)", np.array2string(info["command"], precision=2))
-        grid.add_row(
-            "base velocity", np.array2string(np.r_[info["base_lin_vel"][:2], info["base_ang_vel"][2]], precision=2)
-        )
-        grid.add_row("commanded gait", GAITS[info["gait"]])
-        grid.add_row("recognised gait", GAITS[seen] if seen >= 0 else "-")
-        grid.add_row("contacts FL FR RL RR", " ".join("█" if c else "·" for c in info["foot_contact"]))
-        grid.add_row("base height", f"{info['base_height']:.3f} m")
-        grid.add_row("planar MSE so far", f"{np.mean(errors) if errors else 0.0:.3f} m²/s²")
-        return grid
-
-    step, reason = 0, "time limit"
-    with Live(table(0, info), console=console, refresh_per_second=8) as live:
-        while True:
-            batched = {key: value[None] for key, value in observation.items()}
-            observation, reward, terminated, truncated, info = env.step(policy(batched)[0])
-            step += 1
-            contacts.append(info["foot_contact"])
-            desired.append(info["desired_contact"])
-            errors.append(float(np.sum((info["base_lin_vel"][:2] - info["command"][:2]) ** 2)))
-            if render:
-                frames.append(env.render())
-            if step % 5 == 0:
-                live.update(table(step, info))
-            if args.realtime:
-                time.sleep(0.02)
-            if terminated or truncated:
-                reason = info["termination_reason"] if terminated else "time limit"
-                live.update(table(step, info))
-                break
+    title = f"dmloco demo: {args.task} with {args.policy}"
+    record = drive(env, policy, title, args.seed, options, realtime=args.realtime, render=bool(args.video))
     env.close()
-    console.print(f"episode ended after {step * 0.02:.2f} s: {reason}")
-    if args.video:
-        from dmloco_gym.rendering import write_video
-
-        console.print(f"video: {write_video(frames, args.video)}")
-    if args.gait_diagram:
-        from dmloco_gym.plots import plot_contact_diagram
-
-        path = plot_contact_diagram(
-            np.array(contacts), args.gait_diagram, commanded=np.array(desired), title=f"{args.task}, {args.policy}"
-        )
-        console.print(f"gait diagram: {path}")
+    for line in save_outputs(record, args.video, args.gait_diagram, f"{args.task}, {args.policy}"):
+        print(line)
     return 0
 
 

@@ -31,7 +31,7 @@ from dmloco_gym.policies import BatchPolicy, as_batch_policy
 from dmloco_gym.registration import EPISODE_STEPS
 from dmloco_gym.robots.aliengo import CONTROL_DT
 from dmloco_gym.tasks import TRANSITION_PAIRS, TRANSITION_SPEEDS
-from dmloco_gym.wrappers import VectorFrameHistory
+from dmloco_gym.wrappers import VectorFrameHistory, VectorGoalOverride
 
 WARMUP_STEPS: int = int(round(1.0 / CONTROL_DT))
 """Steps ignored by the metrics at the start of an episode (and after a transition)."""
@@ -66,8 +66,19 @@ class Rollouts:
         )
 
 
-def make_eval_env(env_id: str, num_envs: int, policy: BatchPolicy, randomize: bool = True, **env_kwargs: Any):
-    """The vector env a policy is evaluated in (with the observation keys and history it needs)."""
+def make_eval_env(
+    env_id: str,
+    num_envs: int,
+    policy: BatchPolicy,
+    randomize: bool = True,
+    override_goals: bool = False,
+    **env_kwargs: Any,
+):
+    """The vector env a policy is evaluated in (with the observation keys and history it needs).
+
+    :param override_goals: insert a :class:`VectorGoalOverride`, so that the policy can be shown
+        goals other than the commanded ones (decoded from language).
+    """
     env = gym.make_vec(
         env_id,
         num_envs=num_envs,
@@ -76,9 +87,29 @@ def make_eval_env(env_id: str, num_envs: int, policy: BatchPolicy, randomize: bo
         randomize=randomize,
         **env_kwargs,
     )
+    if override_goals:
+        env = VectorGoalOverride(env)
     if policy.history_length:
         env = VectorFrameHistory(env, length=policy.history_length)
     return env
+
+
+@dataclass
+class EpisodeGoals:
+    """Per-episode goals: what the env commands (and scores), and optionally what the policy sees.
+
+    :param commands: (episodes, 3) commanded velocities.
+    :param gaits: (episodes,) commanded gait indices.
+    :param shown: (episodes, 7) goals shown to the policy instead (e.g. decoded from text).
+    """
+
+    commands: np.ndarray
+    gaits: np.ndarray
+    shown: np.ndarray | None = None
+
+    def rows(self, start: int, stop: int) -> EpisodeGoals:
+        shown = None if self.shown is None else self.shown[start:stop]
+        return EpisodeGoals(self.commands[start:stop], self.gaits[start:stop], shown)
 
 
 def rollout(
@@ -90,20 +121,39 @@ def rollout(
     randomize: bool = True,
     steps: int = EPISODE_STEPS,
     progress: Any = None,
+    goals: EpisodeGoals | None = None,
 ) -> Rollouts:
-    """Run ``episodes`` episodes of ``steps`` steps (batched); a fallen robot stops counting."""
+    """Run ``episodes`` episodes of ``steps`` steps (batched); a fallen robot stops counting.
+
+    :param goals: per-episode goals (else the task draws them).
+    """
     policy = as_batch_policy(policy)
     parts = []
     for start in range(0, episodes, MAX_BATCH):
         n = min(MAX_BATCH, episodes - start)
-        env = make_eval_env(env_id, n, policy, randomize=randomize)
-        parts.append(_rollout_batch(policy, env, seed + start, options, steps, progress))
+        batch_goals = None if goals is None else goals.rows(start, start + n)
+        override = batch_goals is not None and batch_goals.shown is not None
+        env = make_eval_env(env_id, n, policy, randomize=randomize, override_goals=override)
+        parts.append(_rollout_batch(policy, env, seed + start, options, steps, progress, batch_goals))
         env.close()
     return Rollouts.concatenate(parts)
 
 
-def _rollout_batch(policy: BatchPolicy, env, seed: int, options, steps: int, progress) -> Rollouts:
+def _goal_override(env) -> VectorGoalOverride:
+    layer = env
+    while not isinstance(layer, VectorGoalOverride):
+        layer = layer.env
+    return layer
+
+
+def _rollout_batch(
+    policy: BatchPolicy, env, seed: int, options, steps: int, progress, goals: EpisodeGoals | None = None
+) -> Rollouts:
     n = env.num_envs
+    if goals is not None:
+        options = {**(options or {}), "command": goals.commands, "gait": [int(g) for g in goals.gaits]}
+        if goals.shown is not None:
+            _goal_override(env).set_goals(goals.shown)
     observation, info = env.reset(seed=seed, options=options)
     policy.reset(None)
     record = {key: [] for key in ("foot_contact", "base_lin_vel", "base_ang_vel", "command", "gait")}
@@ -238,6 +288,50 @@ def evaluate_transition(
         "per_speed": {speed: summarize(metrics) for speed, metrics in per_speed.items()},
         "total": summarize(pooled),
     }
+
+
+def evaluate_language(
+    policy: Any,
+    encoder: Any,
+    instructions: Sequence[Any],
+    episodes: int = 100,
+    seed: int = 0,
+    randomize: bool = True,
+    progress: Any = None,
+) -> dict[str, Any]:
+    """The velocity protocol driven by text: each episode gets an instruction of its gait.
+
+    The env commands (and the metrics score) the instruction's true goal; the policy sees the goal
+    ``encoder`` decodes from the text. ``instructions``: objects with ``text``, ``vx``, ``vy``,
+    ``wz`` and ``gait`` (e.g. the corpus' test split); each gait cycles through its own.
+    """
+    per_gait, pooled = {}, []
+    for gait in GAITS:
+        mine = [item for item in instructions if item.gait == gait]
+        if not mine:
+            continue
+        chosen = [mine[i % len(mine)] for i in range(episodes)]
+        goals = EpisodeGoals(
+            commands=np.array([[item.vx, item.vy, item.wz] for item in chosen]),
+            gaits=np.full(episodes, gait_index(gait)),
+            shown=np.asarray(encoder.encode([item.text for item in chosen]), dtype=np.float32),
+        )
+        records = rollout(
+            policy,
+            f"DMLoco-{gait.capitalize()}-v0",
+            episodes,
+            seed + 1000 * gait_index(gait),
+            randomize=randomize,
+            progress=progress,
+            goals=goals,
+        )
+        metrics = episode_metrics(records)
+        per_gait[gait] = summarize([metrics])
+        per_gait[gait]["decoded_gait_accuracy"] = float(
+            np.mean(np.argmax(goals.shown[:, 3:], axis=1) == gait_index(gait))
+        )
+        pooled.append(metrics)
+    return {"task": "language", "seed": seed, "randomize": randomize, "per_gait": per_gait, "total": summarize(pooled)}
 
 
 def _fall_counts(records: Rollouts) -> dict[str, int]:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -126,3 +126,93 @@ class VectorFrameHistory(VectorWrapper):
                 frame[key] = np.concatenate([self.buffer.frames[key][i, 1:], frame[key][None]], axis=0)
             stacked[i] = frame
         return stacked
+
+
+class GoalEncoder(Protocol):
+    """What the language wrappers need of an encoder (``dmloco_algos.language.LanguageGoalEncoder``)."""
+
+    def interpret(self, text: str) -> Any: ...
+
+    def encode(self, texts: Sequence[str]) -> np.ndarray: ...
+
+
+class LanguageGoalWrapper(gym.Wrapper):
+    """Drive a single env from text: the decoded instruction becomes the env's goal.
+
+    ``reset(options={"instruction": text})`` or :meth:`set_instruction` (mid-episode) decode the
+    text with ``encoder.interpret`` and command the env with the result. Text without a
+    locomotion meaning decodes to the encoder's stop goal (``info["language"]["recognized"]``
+    is False and ``reason`` says why); the robot is never sent off in a random gait.
+
+    :param env: an Aliengo env (single).
+    :param encoder: e.g. ``LanguageGoalEncoder.pretrained()``.
+    """
+
+    def __init__(self, env: gym.Env, encoder: GoalEncoder) -> None:
+        super().__init__(env)
+        self.encoder = encoder
+        self.instruction: str | None = None
+        self.decoded: Any = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        options = dict(options or {})
+        instruction = options.pop("instruction", self.instruction)
+        observation, info = self.env.reset(seed=seed, options=options)
+        if instruction is not None:
+            self.set_instruction(instruction)
+            observation = self.env.unwrapped._observation()
+        return observation, self._info(info)
+
+    def step(self, action: np.ndarray):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, reward, terminated, truncated, self._info(info)
+
+    def set_instruction(self, text: str) -> Any:
+        """Decode ``text`` and make it the goal from the next step on; returns the decoded goal."""
+        decoded = self.encoder.interpret(text)
+        goal = np.asarray(decoded.goal, dtype=np.float64)
+        self.env.unwrapped.set_goal(goal[:3], int(np.argmax(goal[3:])))
+        self.instruction, self.decoded = text, decoded
+        return decoded
+
+    def _info(self, info: dict[str, Any]) -> dict[str, Any]:
+        if self.decoded is not None:
+            info = {
+                **info,
+                "language": {
+                    "instruction": self.instruction,
+                    "recognized": bool(self.decoded.recognized),
+                    "reason": self.decoded.reason,
+                    "gait": self.decoded.gait,
+                },
+            }
+        return info
+
+
+class VectorGoalOverride(VectorWrapper):
+    """Show the policy goals other than the ones the env is commanded with.
+
+    For language evaluation: the env tracks the instruction's true goal (so the metrics do), the
+    policy sees the goal the encoder decoded from the text. Apply it *under* the history wrapper.
+    """
+
+    def __init__(self, env: VectorEnv) -> None:
+        super().__init__(env)
+        self.goals: np.ndarray | None = None
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        """(N, 7) goals to show from now on (``None`` shows the env's own)."""
+        self.goals = None if goals is None else np.asarray(goals, dtype=np.float32)
+
+    def _override(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if self.goals is None:
+            return observation
+        return {**observation, "goal": self.goals.copy()}
+
+    def reset(self, **kwargs: Any):
+        observation, info = self.env.reset(**kwargs)
+        return self._override(observation), info
+
+    def step(self, actions: np.ndarray):
+        observation, *rest = self.env.step(actions)
+        return (self._override(observation), *rest)

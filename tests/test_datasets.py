@@ -44,8 +44,13 @@ def test_collection_keeps_only_complete_on_gait_episodes(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="passed the filter"):
         datasets.collect_gait(fold, "trot", 2, steps=60, max_attempts=1)
 
-    out = datasets.collect({"pronk": policy}, 2, steps=60, keep_gait_accuracy=0.0,
-                           names={"pronk": "dmloco/t-pronk-v0", "multigait": "dmloco/t-all-v0"})
+    out = datasets.collect(
+        {"pronk": policy},
+        2,
+        steps=60,
+        keep_gait_accuracy=0.0,
+        names={"pronk": "dmloco/t-pronk-v0", "multigait": "dmloco/t-all-v0"},
+    )
     assert set(out) == {"dmloco/t-pronk-v0", "dmloco/t-all-v0"}
     loaded = minari.load_dataset("dmloco/t-all-v0")
     assert loaded.total_episodes == 2 and loaded.total_steps == 120
@@ -56,8 +61,14 @@ def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatc
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="dmloco collect"):
         datasets.load("dmloco/aliengo-multigait-expert-v0")
-    datasets.collect({"trot": ReferenceController()}, 1, steps=40, keep_gait_accuracy=0.0, per_gait=False,
-                     names={"multigait": "dmloco/broken-v0"})
+    datasets.collect(
+        {"trot": ReferenceController()},
+        1,
+        steps=40,
+        keep_gait_accuracy=0.0,
+        per_gait=False,
+        names={"multigait": "dmloco/broken-v0"},
+    )
     data_file = next((tmp_path / "dmloco" / "broken-v0").rglob("main_data.hdf5"))
     data_file.write_bytes(b"not hdf5")
     with pytest.raises(OSError, match="main_data.hdf5"):

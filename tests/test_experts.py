@@ -18,8 +18,23 @@ def test_compose_action_bounds_the_residual():
 
 def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
     run = tmp_path / "run"
-    common = ["--gait", "pace", "--run-dir", str(run), "--num-envs", "8", "--n-steps", "16", "--batch-size", "64",
-              "--n-epochs", "1", "--checkpoint-every", "128", "--no-progress"]
+    common = [
+        "--gait",
+        "pace",
+        "--run-dir",
+        str(run),
+        "--num-envs",
+        "8",
+        "--n-steps",
+        "16",
+        "--batch-size",
+        "64",
+        "--n-epochs",
+        "1",
+        "--checkpoint-every",
+        "128",
+        "--no-progress",
+    ]
     assert main(["train-expert", "--timesteps", "128", *common]) == 0
     first = json.loads((run / "state.json").read_text())
     assert first["timesteps"] == 128 and (run / "checkpoint.zip").exists()
@@ -47,7 +62,19 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
 
 def test_resume_without_checkpoint_says_how_to_start(tmp_path):
     with pytest.raises(FileNotFoundError, match="start without --resume"):
-        main(["train-expert", "--gait", "trot", "--run-dir", str(tmp_path), "--resume", "--timesteps", "10", "--no-progress"])
+        main(
+            [
+                "train-expert",
+                "--gait",
+                "trot",
+                "--run-dir",
+                str(tmp_path),
+                "--resume",
+                "--timesteps",
+                "10",
+                "--no-progress",
+            ]
+        )
 
 
 def test_missing_expert_names_the_training_command(tmp_path, monkeypatch):

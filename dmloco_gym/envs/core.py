@@ -386,11 +386,18 @@ class AliengoBatch:
 
     # -- reset ------------------------------------------------------------------------------
     def reset(
-        self, indices: Sequence[int], rngs: Sequence[np.random.Generator], options: Mapping[str, Any] | None = None
+        self,
+        indices: Sequence[int],
+        rngs: Sequence[np.random.Generator],
+        options: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
     ) -> None:
-        """Start new episodes for robots ``indices``, each drawing from its own generator."""
-        for i, rng in zip(indices, rngs):
-            self._reset_one(int(i), rng, dict(options or {}))
+        """Start new episodes for robots ``indices``, each drawing from its own generator.
+
+        :param options: reset options for all of them, or one mapping per robot.
+        """
+        per_robot = options if isinstance(options, (list, tuple)) else [options] * len(indices)
+        for i, rng, robot_options in zip(indices, rngs, per_robot):
+            self._reset_one(int(i), rng, dict(robot_options or {}))
         self._refresh_observation(np.asarray(indices, dtype=np.int64))
 
     def _reset_one(self, i: int, rng: np.random.Generator, options: dict[str, Any]) -> None:

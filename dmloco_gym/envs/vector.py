@@ -69,14 +69,29 @@ class AliengoVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         """Reset all robots, or those in ``options["reset_mask"]``. ``seed``: an int (robot ``i``
-        gets ``seed + i``) or one seed per robot."""
+        gets ``seed + i``) or one seed per robot. ``options["command"]`` is one command for all
+        or an (N, 3) array; ``options["gait"]`` one gait or a sequence of N."""
         options = dict(options or {})
         mask = np.asarray(options.pop("reset_mask", self._mask), dtype=bool)
         indices = np.flatnonzero(mask)
         self._seed(seed)
-        self.batch.reset(indices, [self._rngs[i] for i in indices], options)
+        per_robot = self._per_robot_options(options)
+        self.batch.reset(indices, [self._rngs[i] for i in indices], [per_robot[i] for i in indices])
         self._needs_reset[indices] = False
         return self._observation(), self._info(self.batch.info())
+
+    def _per_robot_options(self, options: dict[str, Any]) -> list[dict[str, Any]]:
+        """Split per-robot ``command`` (N, 3) and ``gait`` (N,) options; the others apply to all."""
+        out = [dict(options) for _ in range(self.num_envs)]
+        for key, rows in (("command", 2), ("gait", 1)):
+            value = options.get(key)
+            if value is None or isinstance(value, str) or np.ndim(value) != rows:
+                continue
+            if len(value) != self.num_envs:
+                raise ValueError(f"got {len(value)} values of {key!r} for {self.num_envs} envs")
+            for i, item in enumerate(value):
+                out[i][key] = item
+        return out
 
     def _seed(self, seed: int | Sequence[int | None] | None) -> None:
         if seed is None:
