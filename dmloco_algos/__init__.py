@@ -1,7 +1,8 @@
 """DMLoco algorithms: gait experts, the diffusion policy, DPPO finetuning, language goals.
 
 Importing the package registers its named policies with ``dmloco_gym.policies`` (``expert-trot``,
-``expert-bound``, ``expert-pace``, ``expert-pronk``, ...), for ``dmloco evaluate``.
+``expert-bound``, ``expert-pace``, ``expert-pronk``, ``dmloco-pretrained``, ``diffuseloco``), for
+``dmloco evaluate``.
 """
 
 from functools import partial
@@ -12,5 +13,7 @@ from dmloco_gym.policies import register_policy
 
 for _gait in GAITS:
     register_policy(f"expert-{_gait}", partial(load_expert, _gait))
+register_policy("dmloco-pretrained", "dmloco_algos.diffusion.policy:load_pretrained")
+register_policy("diffuseloco", "dmloco_algos.diffusion.policy:load_diffuseloco")
 
 __all__ = ["ExpertConfig", "ExpertPolicy", "load_expert", "train_expert"]

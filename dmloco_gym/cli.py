@@ -131,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.run(args) or 0)
-    except ValueError as error:
+    except (ValueError, FileNotFoundError) as error:
         print(f"dmloco: error: {error}", file=sys.stderr)
         return 2
 

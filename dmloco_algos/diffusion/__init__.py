@@ -1,0 +1,49 @@
+"""The DMLoco diffusion policy: network, normalizers, policy, checkpoints, offline pretraining.
+
+``load_pretrained`` (DDIM 5 steps, the DMLoco policy) and ``load_diffuseloco`` (the same
+offline recipe sampled with DDPM 100, the DiffuseLoco baseline) are the zero-argument loaders
+for ``dmloco_gym.policies.register_policy``; ``cli.register`` adds ``dmloco pretrain``.
+
+Names are imported on first use (torch and diffusers take seconds to import; the ``dmloco``
+CLI and the policy registry should not pay for them until a diffusion policy is used). The
+training loop is ``dmloco_algos.diffusion.pretrain.pretrain`` (the function shares its module's
+name, so it is not re-exported here).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS: dict[str, str] = {
+    "FORMAT_VERSION": "checkpoint",
+    "ObservationLayout": "checkpoint",
+    "PRETRAINED_DATASET": "config",
+    "PretrainConfig": "config",
+    "UnetConfig": "config",
+    "ConditionalUnet1D": "network",
+    "count_parameters": "network",
+    "AffineNormalizer": "normalizer",
+    "PolicyNormalizer": "normalizer",
+    "PRETRAINED_PATH": "policy",
+    "DiffusionBatchPolicy": "policy",
+    "DiffusionPolicy": "policy",
+    "SamplerConfig": "policy",
+    "load_diffuseloco": "policy",
+    "load_pretrained": "policy",
+    "make_noise_scheduler": "policy",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

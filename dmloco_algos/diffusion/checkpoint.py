@@ -1,0 +1,156 @@
+"""The diffusion policy's checkpoint format: versioned, self-describing, written atomically.
+
+A policy checkpoint (``kind = "dmloco-diffusion-policy"``) is a ``torch.save`` dict that loads
+with ``torch.load(weights_only=True)`` (tensors, numbers, strings, lists and dicts only)::
+
+    format_version  int, FORMAT_VERSION
+    kind            "dmloco-diffusion-policy"
+    layout          {state_dim, goal_dim, state_horizon, action_horizon, action_dim}
+    network         UnetConfig as a dict
+    scheduler       the training DDPMScheduler's config (num_train_timesteps, beta_schedule, ...)
+    sampler         {sampler: "ddim" | "ddpm", num_inference_steps, eta}: the default sampling
+    normalizer      PolicyNormalizer buffers (float32)
+    weights         network weights (the EMA weights for a trained policy; float16 when shipped)
+    weights_dtype   "float32" | "float16"
+    metadata        free-form (training steps, dataset id, losses, ...)
+
+A pretraining run's checkpoint (``kind = "dmloco-pretrain-run"``) holds a policy checkpoint
+under ``policy`` plus everything needed to resume (see :mod:`dmloco_algos.diffusion.pretrain`).
+:func:`read_policy_payload` accepts either.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import torch
+from gymnasium import spaces
+
+FORMAT_VERSION: int = 1
+"""Version of the layout above; a checkpoint of another version is refused, never guessed at."""
+POLICY_KIND: str = "dmloco-diffusion-policy"
+RUN_KIND: str = "dmloco-pretrain-run"
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """What a checkpoint was trained on: the sizes a policy reads and writes.
+
+    :param state_dim: Ds, size of a ``state`` frame (42).
+    :param goal_dim: Dg, size of a ``goal`` frame (7).
+    :param state_horizon: To, frames of history (30).
+    :param action_horizon: Ta, actions predicted per sample (1; up to 16 in the ablation).
+    :param action_dim: Da, size of an action (12).
+    """
+
+    state_dim: int = 42
+    goal_dim: int = 7
+    state_horizon: int = 30
+    action_horizon: int = 1
+    action_dim: int = 12
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if int(getattr(self, f.name)) < 1:
+                raise ValueError(f"{f.name}={getattr(self, f.name)} must be at least 1")
+
+    @property
+    def obs_dim(self) -> int:
+        """Do = Ds + Dg, size of one observation frame."""
+        return self.state_dim + self.goal_dim
+
+    def to_dict(self) -> dict[str, int]:
+        return {key: int(value) for key, value in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ObservationLayout:
+        return cls(**{f.name: int(data[f.name]) for f in fields(cls)})
+
+    def observation_space(self) -> spaces.Dict:
+        """The history observation space (``FrameHistory(env, state_horizon)``) the policy reads."""
+        return spaces.Dict(
+            {
+                "state": spaces.Box(-float("inf"), float("inf"), (self.state_horizon, self.state_dim), "float32"),
+                "goal": spaces.Box(-float("inf"), float("inf"), (self.state_horizon, self.goal_dim), "float32"),
+            }
+        )
+
+    def action_space(self) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (self.action_dim,), "float32")
+
+
+def layout_of_spaces(observation_space: spaces.Dict, action_space: spaces.Box) -> dict[str, int]:
+    """The layout fields that an env's (history) observation and action spaces fix (all but Ta)."""
+    for key in ("state", "goal"):
+        if key not in observation_space.spaces or len(observation_space[key].shape) != 2:
+            raise ValueError(
+                f"the diffusion policy reads a history observation; {key!r} has space "
+                f"{observation_space.spaces.get(key)}: wrap the env in FrameHistory / VectorFrameHistory"
+            )
+    state, goal = observation_space["state"].shape, observation_space["goal"].shape
+    if state[0] != goal[0]:
+        raise ValueError(f"state history {state[0]} and goal history {goal[0]} differ")
+    return {"state_dim": state[1], "goal_dim": goal[1], "state_horizon": state[0], "action_dim": action_space.shape[0]}
+
+
+def check_layout(
+    layout: ObservationLayout, expected: dict[str, int], subject: str = "checkpoint", source: str = "the env gives"
+) -> None:
+    """Refuse a layout that differs from ``expected`` (a subset of the fields), naming the first field that differs.
+
+    The message reads ``checkpoint state_horizon=10 but the env gives 30; ...``.
+    """
+    for name, value in expected.items():
+        have, want = getattr(layout, name), int(value)
+        if want != have:
+            retrain = (
+                f"; train one for it with `dmloco pretrain --{name.replace('_', '-')} {want}`"
+                if name in ("state_horizon", "action_horizon")
+                else ""
+            )
+            raise ValueError(f"{subject} {name}={have} but {source} {want}{retrain}")
+
+
+def atomic_torch_save(payload: dict[str, Any], path: str | Path) -> Path:
+    """``torch.save`` to a temporary file next to ``path``, then ``os.replace``: never a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(handle)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Load a checkpoint of this format (any kind), checking its version."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no diffusion-policy checkpoint at {path}")
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(payload, dict) or "format_version" not in payload:
+        raise ValueError(f"{path} is not a DMLoco diffusion checkpoint (no format_version)")
+    if payload["format_version"] != FORMAT_VERSION:
+        raise ValueError(
+            f"checkpoint format_version={payload['format_version']} but this code reads {FORMAT_VERSION}: "
+            f"{path} was written by another version of dmloco_algos.diffusion"
+        )
+    return payload
+
+
+def read_policy_payload(path: str | Path) -> dict[str, Any]:
+    """The policy part of a policy or pretraining-run checkpoint."""
+    payload = read_checkpoint(path)
+    if payload.get("kind") == RUN_KIND:
+        payload = payload["policy"]
+    if payload.get("kind") != POLICY_KIND:
+        raise ValueError(f"{path} holds kind={payload.get('kind')!r}, not a diffusion policy")
+    return payload

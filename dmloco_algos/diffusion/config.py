@@ -1,0 +1,140 @@
+"""Configuration dataclasses of the diffusion package (no torch import: the ``dmloco`` CLI reads them).
+
+* :class:`UnetConfig`: sizes of the noise-prediction network;
+* :class:`PretrainConfig`: hyperparameters of an offline pretraining run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+PRETRAINED_DATASET: str = "dmloco/aliengo-multigait-expert-v0"
+"""The expert dataset the shipped policy is pretrained on (``dmloco collect`` builds it)."""
+
+
+@dataclass(frozen=True)
+class UnetConfig:
+    """Sizes of :class:`ConditionalUnet1D` (the defaults are the authors' ~5 M parameter network).
+
+    :param down_dims: channels per UNet level; the sequence is halved between levels.
+    :param kernel_size: temporal kernel of every convolution block.
+    :param n_groups: GroupNorm groups (must divide every entry of ``down_dims``).
+    :param step_embed_dim: size of the sinusoidal diffusion-step embedding.
+    :param obs_embed_dim: size the flattened observation history is encoded to.
+    :param obs_hidden_dims: hidden layers of the observation MLP.
+    :param min_length: zero-pad the action sequence to at least this length inside the network
+        (1: no padding, the default; see :mod:`dmloco_algos.diffusion.network` on Ta = 1).
+    """
+
+    down_dims: tuple[int, ...] = (64, 128, 256)
+    kernel_size: int = 5
+    n_groups: int = 8
+    step_embed_dim: int = 16
+    obs_embed_dim: int = 128
+    obs_hidden_dims: tuple[int, ...] = (512,)
+    min_length: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "down_dims", tuple(int(d) for d in self.down_dims))
+        object.__setattr__(self, "obs_hidden_dims", tuple(int(d) for d in self.obs_hidden_dims))
+        if not self.down_dims:
+            raise ValueError("down_dims must name at least one UNet level")
+        bad = [d for d in self.down_dims if d % self.n_groups]
+        if bad:
+            raise ValueError(
+                f"n_groups={self.n_groups} must divide every channel count; {bad} of {self.down_dims} do not"
+            )
+        if self.kernel_size % 2 == 0:
+            raise ValueError(f"kernel_size={self.kernel_size} must be odd (same-length convolutions)")
+        if self.min_length < 1:
+            raise ValueError(f"min_length={self.min_length} must be at least 1")
+        if self.step_embed_dim % 2 or self.step_embed_dim < 4:
+            raise ValueError(f"step_embed_dim={self.step_embed_dim} must be even and at least 4")
+
+    def to_dict(self) -> dict[str, object]:
+        return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
+
+
+@dataclass
+class PretrainConfig:
+    """Hyperparameters of one pretraining run (the paper's: batch 512, lr 3e-4, 100 diffusion steps, To = 30).
+
+    :param dataset: Minari dataset id (``dmloco collect`` builds it).
+    :param state_horizon: To, frames of history the policy reads (paper: 30; ablation 1 .. 50).
+    :param action_horizon: Ta, actions per sample (paper: 1; ablation up to 16).
+    :param batch_size: windows per optimizer step.
+    :param learning_rate: AdamW peak learning rate.
+    :param weight_decay: AdamW weight decay.
+    :param adam_betas: AdamW betas (Diffusion Policy's 0.95, 0.999).
+    :param warmup_steps: linear LR warm-up from 0, then a cosine decay to 0 at ``steps``.
+    :param steps: optimizer steps in total.
+    :param val_fraction: share of the episodes held out for validation (split by episode).
+    :param val_every: steps between validations of the EMA network.
+    :param val_batches: batches of a validation (fixed: the same windows, noise and steps every time).
+    :param checkpoint_every: steps between atomic checkpoints.
+    :param log_every: steps between TensorBoard points (train/loss is the mean over the interval).
+    :param ema_power: EMA warm-up power: decay = 1 - (1 + n)^-power after n updates.
+    :param ema_max_decay: the EMA decay never exceeds this.
+    :param num_train_timesteps: K, diffusion steps of the training noise schedule.
+    :param unet: network sizes (:class:`UnetConfig`; the default is the authors' ~5 M parameters).
+    :param seed: seeds the split, the initial weights and every draw of the loop.
+    :param num_threads: torch CPU threads (1: the machine is shared, and runs repeat exactly).
+    """
+
+    dataset: str = PRETRAINED_DATASET
+    state_horizon: int = 30
+    action_horizon: int = 1
+    batch_size: int = 512
+    learning_rate: float = 3e-4
+    weight_decay: float = 1e-6
+    adam_betas: tuple[float, float] = (0.95, 0.999)
+    warmup_steps: int = 500
+    steps: int = 30_000
+    val_fraction: float = 0.05
+    val_every: int = 500
+    val_batches: int = 4
+    checkpoint_every: int = 1000
+    log_every: int = 50
+    ema_power: float = 0.75
+    ema_max_decay: float = 0.9999
+    num_train_timesteps: int = 100
+    unet: UnetConfig = field(default_factory=UnetConfig)
+    seed: int = 0
+    num_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.unet, dict):
+            self.unet = UnetConfig(**self.unet)
+        self.adam_betas = tuple(float(b) for b in self.adam_betas)
+        for name in (
+            "state_horizon",
+            "action_horizon",
+            "batch_size",
+            "steps",
+            "val_every",
+            "val_batches",
+            "checkpoint_every",
+            "log_every",
+            "num_train_timesteps",
+            "num_threads",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
+        if self.warmup_steps < 0:
+            raise ValueError(f"warmup_steps={self.warmup_steps} must be >= 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["unet"] = self.unet.to_dict()
+        data["adam_betas"] = list(self.adam_betas)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PretrainConfig:
+        known = {f.name for f in fields(cls)}
+        return cls(**{key: value for key, value in data.items() if key in known})
+
+
+RESUMABLE_CHANGES: frozenset[str] = frozenset({"checkpoint_every", "log_every", "val_every", "num_threads"})
+"""Config fields a resumed run may change (they do not alter the optimisation)."""
