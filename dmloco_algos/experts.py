@@ -133,6 +133,7 @@ def atomic_save(model: Any, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".zip")
     os.close(handle)
+    os.chmod(tmp, 0o644)
     try:
         model.save(tmp)
         os.replace(tmp, path)
@@ -145,6 +146,7 @@ def atomic_save(model: Any, path: Path) -> Path:
 def atomic_write_json(data: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
+    os.chmod(tmp, 0o644)
     with os.fdopen(handle, "w") as stream:
         json.dump(data, stream, indent=2)
         stream.write("\n")
@@ -169,7 +171,7 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
     env = make_training_env(config)
     wall_before = 0.0
     if resume:
-        if not checkpoint.exists():
+        if not checkpoint.exists() and not restore_shipped(config.gait, run_dir):
             raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint}; start without --resume")
         saved = json.loads(state_path.read_text())
         if saved["config"]["gait"] != config.gait:
@@ -318,7 +320,27 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
         "wall_time_s": round(state["wall_time_s"], 1),
         "residual_scale": state["config"]["residual_scale"],
         "config": state["config"],
+        "reward_stats": json.loads((run_dir / "vecnormalize.json").read_text()),
         "evaluation": evaluation or manifest.get(gait, {}).get("evaluation"),
     }
     atomic_write_json(manifest, MANIFEST)
     return target
+
+
+def restore_shipped(gait: str, run_dir: Path) -> bool:
+    """Lay out a run directory from the shipped expert, so that ``--resume`` continues its training
+    on a machine that lacks the original run (returns False when nothing is shipped)."""
+    entry = _manifest_entry(gait)
+    source = ASSETS / f"{gait}.zip"
+    if not entry or not source.exists():
+        return False
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "checkpoint.zip").write_bytes(source.read_bytes())
+    atomic_write_json(entry["reward_stats"], run_dir / "vecnormalize.json")
+    atomic_write_json(
+        {"config": entry["config"], "timesteps": entry["timesteps"], "wall_time_s": entry["wall_time_s"]},
+        run_dir / "state.json",
+    )
+    print(f"resuming {gait} from the shipped expert ({entry['timesteps']} steps)")
+    return True

@@ -55,6 +55,12 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
     result = evaluate_velocity(policy, gaits=["pace"], episodes=2)
     assert result["per_gait"]["pace"]["episodes"] == 2
 
+    fresh = tmp_path / "elsewhere"  # a machine without the run: --resume starts from the shipped expert
+    assert (
+        main(["train-expert", "--timesteps", "512", "--resume", *common[:2], "--run-dir", str(fresh), *common[4:]]) == 0
+    )
+    assert json.loads((fresh / "state.json").read_text())["timesteps"] == 512
+
     (tmp_path / "assets" / "pace.zip").write_bytes(b"corrupted")
     with pytest.raises(ValueError, match="checksum"):
         load_policy("expert-pace")

@@ -85,6 +85,7 @@ TERMINATION_REASONS: tuple[str, ...] = (
     "diverged: MuJoCo reset an unstable simulation",
 )
 """``info["termination_reason"]`` values; the empty string means none."""
+_REASON_ARRAY = np.array(TERMINATION_REASONS, dtype=object)
 
 
 @dataclass(frozen=True)
@@ -583,7 +584,7 @@ class AliengoBatch:
             "gait_phase": q.foot_phase.copy(),
             "desired_contact": q.desired_contact.copy(),
             "step": self.step_count.copy(),
-            "termination_reason": np.array([TERMINATION_REASONS[r] for r in self.termination_reason], dtype=object),
+            "termination_reason": _REASON_ARRAY[self.termination_reason],
             "randomization": {key: value.copy() for key, value in self.randomization_values.items()},
         }
 
