@@ -66,21 +66,12 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
         load_policy("expert-pace")
 
 
-def test_resume_without_checkpoint_says_how_to_start(tmp_path):
-    with pytest.raises(FileNotFoundError, match="start without --resume"):
-        main(
-            [
-                "train-expert",
-                "--gait",
-                "trot",
-                "--run-dir",
-                str(tmp_path),
-                "--resume",
-                "--timesteps",
-                "10",
-                "--no-progress",
-            ]
-        )
+def test_resume_without_checkpoint_says_how_to_start(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(experts, "ASSETS", tmp_path / "nothing-shipped")
+    monkeypatch.setattr(experts, "MANIFEST", tmp_path / "nothing-shipped" / "manifest.json")
+    args = ["train-expert", "--gait", "trot", "--run-dir", str(tmp_path), "--resume", "--timesteps", "10"]
+    assert main([*args, "--no-progress"]) == 2
+    assert "start without --resume" in capsys.readouterr().err
 
 
 def test_missing_expert_names_the_training_command(tmp_path, monkeypatch):
