@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,6 +23,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorWrapper
 
 from dmloco_gym.gaits import gait_index
+from dmloco_gym.io import atomic_write, atomic_write_json
 from dmloco_gym.reference import ReferenceController
 
 ASSETS = Path(__file__).resolve().parent / "assets" / "experts"
@@ -129,28 +128,8 @@ def make_training_env(config: ExpertConfig):
 
 
 def atomic_save(model: Any, path: Path) -> Path:
-    """Save an SB3 model to ``path`` through a temporary file and an atomic rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".zip")
-    os.close(handle)
-    os.chmod(tmp, 0o644)
-    try:
-        model.save(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
-
-
-def atomic_write_json(data: dict[str, Any], path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
-    os.chmod(tmp, 0o644)
-    with os.fdopen(handle, "w") as stream:
-        json.dump(data, stream, indent=2)
-        stream.write("\n")
-    os.replace(tmp, path)
+    """Save an SB3 model to ``path`` atomically."""
+    return atomic_write(path, model.save)
 
 
 def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> Path:
@@ -208,12 +187,12 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
         atomic_save(model, checkpoint)
         _save_reward_stats(env, run_dir / "vecnormalize.json")
         atomic_write_json(
+            state_path,
             {
                 "config": asdict(config),
                 "timesteps": int(model.num_timesteps),
                 "wall_time_s": wall_before + time.time() - started,
             },
-            state_path,
         )
 
     class Checkpoint(BaseCallback):
@@ -243,7 +222,7 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
 
 def _save_reward_stats(env, path: Path) -> None:
     stats = env.ret_rms
-    atomic_write_json({"mean": float(stats.mean), "var": float(stats.var), "count": float(stats.count)}, path)
+    atomic_write_json(path, {"mean": float(stats.mean), "var": float(stats.var), "count": float(stats.count)})
 
 
 def _load_reward_stats(env, path: Path) -> None:
@@ -323,7 +302,7 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
         "reward_stats": json.loads((run_dir / "vecnormalize.json").read_text()),
         "evaluation": evaluation or manifest.get(gait, {}).get("evaluation"),
     }
-    atomic_write_json(manifest, MANIFEST)
+    atomic_write_json(MANIFEST, manifest)
     return target
 
 
@@ -337,10 +316,10 @@ def restore_shipped(gait: str, run_dir: Path) -> bool:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "checkpoint.zip").write_bytes(source.read_bytes())
-    atomic_write_json(entry["reward_stats"], run_dir / "vecnormalize.json")
+    atomic_write_json(run_dir / "vecnormalize.json", entry["reward_stats"])
     atomic_write_json(
-        {"config": entry["config"], "timesteps": entry["timesteps"], "wall_time_s": entry["wall_time_s"]},
         run_dir / "state.json",
+        {"config": entry["config"], "timesteps": entry["timesteps"], "wall_time_s": entry["wall_time_s"]},
     )
     print(f"resuming {gait} from the shipped expert ({entry['timesteps']} steps)")
     return True

@@ -21,14 +21,14 @@ under ``policy`` plus everything needed to resume (see :mod:`dmloco_algos.diffus
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import torch
 from gymnasium import spaces
+
+from dmloco_gym.io import atomic_write
 
 FORMAT_VERSION: int = 1
 """Version of the layout above; a checkpoint of another version is refused, never guessed at."""
@@ -116,18 +116,8 @@ def check_layout(
 
 
 def atomic_torch_save(payload: dict[str, Any], path: str | Path) -> Path:
-    """``torch.save`` to a temporary file next to ``path``, then ``os.replace``: never a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    """``torch.save`` through a temporary file and ``os.replace``: never a half-written file."""
+    return atomic_write(path, lambda tmp: torch.save(payload, tmp))
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:

@@ -46,6 +46,7 @@ from dmloco_algos.diffusion.config import RESUMABLE_CHANGES, PretrainConfig
 from dmloco_algos.diffusion.data import HistoryWindows, load_episodes, split_episodes
 from dmloco_algos.diffusion.network import count_parameters
 from dmloco_algos.diffusion.policy import DiffusionPolicy
+from dmloco_gym.io import atomic_write_json
 
 __all__ = ["EMA", "PretrainConfig", "cosine_with_warmup", "pretrain", "read_summary", "ship", "validation_loss"]
 
@@ -304,10 +305,9 @@ def _metadata(run: _Run, config: PretrainConfig) -> dict[str, Any]:
 def _write_summary(
     run: _Run, config: PretrainConfig, run_dir: Path, train_set: HistoryWindows, val_set: HistoryWindows | None
 ) -> None:
-    from dmloco_algos.experts import atomic_write_json
-
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
     atomic_write_json(
+        run_dir / "summary.json",
         {
             "config": config.to_dict(),
             "step": run.step,
@@ -324,7 +324,6 @@ def _write_summary(
             "val_windows": len(val_set) if val_set is not None else 0,
             "torch_threads": torch.get_num_threads(),
         },
-        run_dir / "summary.json",
     )
 
 
