@@ -24,10 +24,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     for f in fields(ExpertConfig):
-        if f.name in ("gait", "net_arch"):
+        if f.name in ("gait", "net_arch", "reward_scales"):
             continue
         default = ExpertConfig.__dataclass_fields__[f.name].default
         train.add_argument(f"--{f.name.replace('_', '-')}", type=type(default), default=default)
+    train.add_argument(
+        "--reward-scale",
+        action="append",
+        default=[],
+        metavar="TERM=SCALE",
+        help="override a gait-reward scale, e.g. contact_schedule_force=-1.0 (repeatable)",
+    )
     train.set_defaults(run=run_train_expert)
 
     ship = subparsers.add_parser("ship-expert", help="copy a trained run into the package with its manifest entry")
@@ -63,11 +70,21 @@ def run_train_expert(args: argparse.Namespace) -> int:
     from dmloco_algos.experts import ExpertConfig, train_expert
 
     values = {f.name: getattr(args, f.name) for f in fields(ExpertConfig) if hasattr(args, f.name)}
-    config = ExpertConfig(**values)
+    config = ExpertConfig(**values, reward_scales=_parse_scales(args.reward_scale))
     run_dir = args.run_dir or Path("runs/experts") / args.gait
     path = train_expert(config, run_dir, resume=args.resume, progress=not args.no_progress)
     print(f"checkpoint: {path}")
     return 0
+
+
+def _parse_scales(items: list[str]) -> dict[str, float]:
+    scales = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--reward-scale {item!r} must look like TERM=SCALE")
+        scales[name.strip()] = float(value)
+    return scales
 
 
 def run_ship_expert(args: argparse.Namespace) -> int:

@@ -83,6 +83,7 @@ class ExpertConfig:
     :param net_arch: hidden sizes of the actor and the critic.
     :param checkpoint_every: environment steps between atomic checkpoints.
     :param seed: seeds PPO and the envs.
+    :param reward_scales: overrides of the gait reward's scales (see ``dmloco_gym.rewards``).
     """
 
     gait: str = "trot"
@@ -101,6 +102,7 @@ class ExpertConfig:
     net_arch: list[int] = field(default_factory=lambda: [256, 128])
     checkpoint_every: int = 500_000
     seed: int = 0
+    reward_scales: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         gait_index(self.gait)
@@ -121,6 +123,7 @@ def make_training_env(config: ExpertConfig):
         autoreset_mode=AutoresetMode.SAME_STEP,
         privileged_obs=True,
         reward="gait",
+        reward_scales=config.reward_scales or None,
     )
     env.reset(seed=config.seed)
     vec = VecMonitor(SB3VecEnv(ResidualActionWrapper(env, config.residual_scale)))

@@ -34,6 +34,8 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
         "--checkpoint-every",
         "128",
         "--no-progress",
+        "--reward-scale",
+        "contact_schedule_force=-1.0",
     ]
     assert main(["train-expert", "--timesteps", "128", *common]) == 0
     first = json.loads((run / "state.json").read_text())
@@ -50,6 +52,7 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
     assert main(["ship-expert", "--gait", "pace", "--run-dir", str(run)]) == 0
     manifest = json.loads(experts.MANIFEST.read_text())
     assert manifest["pace"]["timesteps"] == 384 and len(manifest["pace"]["sha256"]) == 64
+    assert manifest["pace"]["config"]["reward_scales"] == {"contact_schedule_force": -1.0}
     policy = load_policy("expert-pace")
     assert policy.privileged_obs and policy.history_length == 0
     result = evaluate_velocity(policy, gaits=["pace"], episodes=2)
@@ -78,3 +81,11 @@ def test_missing_expert_names_the_training_command(tmp_path, monkeypatch):
     monkeypatch.setattr(experts, "ASSETS", tmp_path)
     with pytest.raises(FileNotFoundError, match="dmloco train-expert --gait bound"):
         experts.load_expert("bound")
+
+
+def test_bad_reward_scale_is_named(tmp_path, capsys):
+    args = ["train-expert", "--gait", "trot", "--run-dir", str(tmp_path), "--timesteps", "10", "--no-progress"]
+    assert main([*args, "--reward-scale", "speed=1"]) == 2
+    assert "unknown reward term 'speed'" in capsys.readouterr().err
+    assert main([*args, "--reward-scale", "survival"]) == 2
+    assert "TERM=SCALE" in capsys.readouterr().err
