@@ -23,7 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from dmloco_gym.evaluation import Rollouts, episode_metrics, make_eval_env
+from dmloco_gym.evaluation import Rollouts, episode_metrics, episode_seed, make_eval_env
 from dmloco_gym.gaits import gait_index
 from dmloco_gym.policies import BatchPolicy, as_batch_policy
 from dmloco_gym.registration import EPISODE_STEPS
@@ -32,6 +32,8 @@ NAMESPACE = "dmloco"
 KEEP_GAIT_ACCURACY: float = 0.9
 """Episodes whose gait accuracy is below this are dropped."""
 POLICY_KEYS: tuple[str, ...] = ("state", "goal")
+COLLECT_GROUP: int = 100
+"""Collection seeds use their own groups: never the episodes the evaluation protocols run."""
 INFO_KEYS: tuple[str, ...] = ("gait", "command", "foot_contact", "base_lin_vel", "base_ang_vel")
 
 
@@ -171,7 +173,12 @@ def collect_gait(
     while len(kept) < episodes and run < max_attempts * episodes:
         n = min(batch, max(episodes - len(kept), 8))
         recorded, keep = record_episodes(
-            policy, f"DMLoco-{gait.capitalize()}-v0", n, seed + 1000 * gait_index(gait) + run, steps, keep_gait_accuracy
+            policy,
+            f"DMLoco-{gait.capitalize()}-v0",
+            n,
+            episode_seed(seed, COLLECT_GROUP + gait_index(gait), run),
+            steps,
+            keep_gait_accuracy,
         )
         kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
         run += n

@@ -39,6 +39,13 @@ GAIT_SUCCESS_THRESHOLD: float = 0.5
 """An episode follows its gait when at least this fraction of its contact windows match."""
 MAX_BATCH: int = 128
 """Most robots simulated at once."""
+SEED_STRIDE: int = 10_000_000
+"""Seeds of different protocol seeds never overlap (up to 10,000 episodes per group)."""
+
+
+def episode_seed(seed: int, group: int, episode: int = 0) -> int:
+    """Env seed of an episode: disjoint across protocol seeds and groups (gaits, transitions)."""
+    return seed * SEED_STRIDE + group * 10_000 + episode
 
 
 @dataclass
@@ -232,14 +239,14 @@ def evaluate_velocity(
 ) -> dict[str, Any]:
     """The velocity-tracking protocol; returns ``{"per_gait": {gait: metrics}, "total": metrics}``.
 
-    Gait ``g`` is seeded ``seed + 1000 * index(g)``, so a gait's figures do not depend on which
+    Gait ``g``'s episode ``i`` is seeded ``episode_seed(seed, index(g), i)``: a gait's figures do not depend on which
     other gaits are evaluated.
     """
     per_gait, pooled = {}, []
     for gait in gaits:
         env_id = f"DMLoco-{gait.capitalize()}-v0"
         records = rollout(
-            policy, env_id, episodes, seed + 1000 * gait_index(gait), randomize=randomize, progress=progress
+            policy, env_id, episodes, episode_seed(seed, gait_index(gait)), randomize=randomize, progress=progress
         )
         metrics = episode_metrics(records)
         per_gait[gait] = summarize([metrics])
@@ -271,7 +278,7 @@ def evaluate_transition(
                 policy,
                 "DMLoco-Transition-v0",
                 episodes,
-                seed + 1000 * k + 100 * j,
+                episode_seed(seed, len(GAITS) + len(speeds) * k + j),
                 options={"pair": (first, second), "speed": speed},
                 randomize=randomize,
                 progress=progress,
@@ -320,7 +327,7 @@ def evaluate_language(
             policy,
             f"DMLoco-{gait.capitalize()}-v0",
             episodes,
-            seed + 1000 * gait_index(gait),
+            episode_seed(seed, gait_index(gait)),
             randomize=randomize,
             progress=progress,
             goals=goals,
