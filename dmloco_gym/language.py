@@ -22,18 +22,21 @@ Conventions
 
 Split rule (train / val / test = 8 : 1 : 1)
 -------------------------------------------
-An instruction is a *skeleton* (the sentence frame, e.g. ``"{pre}switch to {noun} and {vp}"``)
-filled with a *motion phrase* and slot words. Its ``template_id`` is
-``"<skeleton id>/<motion phrase id>"``.
+An instruction is a *frame* filled with a *motion phrase* and slot words. A frame is a lead-in
+(``"I want you to "``, ``"could you "``, or nothing) followed by a core clause (``"switch to
+{noun} and {vp}"``) and a filler suffix (``" for 5 seconds"``). Its ``template_id`` is
+``"<lead-in id>+<core id>/<motion phrase id>"``.
 
-1. Skeletons are assigned to splits by hand (the ``split`` column of :data:`SKELETONS`); val and
-   test skeletons are never used in train, so val and test phrasing frames are unseen.
+1. Every lead-in (:data:`LEAD_INS`) and core (:data:`CORES`) is owned by one split (its
+   ``split`` field). Train instructions use train parts only. A val (test) instruction uses at
+   least one val-owned (test-owned) part, the other part from train or val (test); so no val or
+   test frame occurs in train, and val and test share none either.
 2. Every numeric speed has a *combo* ``"<number form>+<unit form>"`` (e.g.
    ``"decimal_words+meters per second"``). The combos in :data:`HELD_OUT_COMBOS` ``["val"]`` and
    ``["test"]`` appear only in that split; in val and test about half of the numeric speeds use
    one. Each held-out combo's number form and unit form both occur in train, in other pairings.
-3. Slot vocabulary (gait synonyms, directions, politeness, vague adverbs) is shared by all
-   splits; split sizes are ``round(0.8 n)``, ``round(0.1 n)`` and the rest; a text never occurs
+3. Slot vocabulary (gait synonyms, directions, suffixes, vague adverbs, motion phrases) is
+   shared by all splits; split sizes are ``round(0.8 n)``, ``round(0.1 n)`` and the rest; a text never occurs
    twice in the corpus.
 
 Non-instructions (:func:`generate_distractors`: "make me a sandwich", keyboard mashes, ...) are
@@ -46,7 +49,6 @@ import json
 import math
 import os
 import random
-import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -54,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from dmloco_gym.gaits import GAITS, VX_RANGE, VY_RANGE, WZ_RANGE, make_goal, validate_command
+from dmloco_gym.io import atomic_write_text
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 SPLIT_FRACTIONS: dict[str, float] = {"train": 0.8, "val": 0.1, "test": 0.1}
@@ -311,10 +314,10 @@ def _numeric_speed(combo: str, axis: str, rng: random.Random) -> SpeedPhrase:
     return SpeedPhrase(prefix + quantity, float(magnitude), combo)
 
 
-def _speed_phrase(axis: str, split: str, rng: random.Random, allow_unspecified: bool) -> SpeedPhrase:
+def _speed_phrase(axis: str, split: str, rng: random.Random) -> SpeedPhrase:
     """Sample how fast ``axis`` moves and how that is said, obeying the split's combo rule."""
     draw = rng.random()
-    if allow_unspecified and draw < 0.07:
+    if draw < 0.07:
         return SpeedPhrase("", min(UNSPECIFIED_SPEED, AXIS_MAX[axis]), "unspecified")
     if draw < 0.32:
         phrase = rng.choice(sorted(VAGUE_SPEEDS))
@@ -381,11 +384,6 @@ TURN_WORDS: dict[int, tuple[str, ...]] = {
     -1: ("right", "to the right", "clockwise"),
 }
 
-PREFIXES: tuple[str, ...] = (
-    "", "", "", "", "please ", "please ", "now ", "robot, ", "hey robot, ", "okay, ",
-    "alright, ", "could you ", "can you ", "would you ", "would you kindly ",
-)  # fmt: skip
-QUESTION_PREFIXES = frozenset({"could you ", "can you ", "would you ", "would you kindly "})
 SUFFIXES: tuple[str, ...] = (
     "", "", "", "", "", " please", " now", " right now", " immediately", ", thanks",
     ", thank you", " for a while", " for a few seconds", " for 5 seconds", " for ten seconds",
@@ -398,68 +396,93 @@ SUFFIXES: tuple[str, ...] = (
 
 
 @dataclass(frozen=True)
-class Skeleton:
-    """A sentence frame.
+class FramePart:
+    """Half of a sentence frame: a lead-in ("I want you to ") or a core clause.
 
-    Slots: ``{pre}``/``{post}`` politeness and filler, ``{verb}``/``{ing}``/``{noun}``/
-    ``{name}`` the gait, ``{motion}`` a motion complement ("forward at 0.5 m/s") or ``{vp}`` a
-    motion verb phrase ("go forward at 0.5 m/s"). A frame without a gait slot is labelled
-    :data:`DEFAULT_GAIT`.
+    Core slots: ``{verb}``/``{ing}``/``{noun}``/``{name}`` the gait, ``{motion}`` a motion
+    complement ("forward at 0.5 m/s") or ``{vp}`` a motion verb phrase ("go forward at 0.5
+    m/s"). A core without a gait slot is labelled :data:`DEFAULT_GAIT`. A frame is a lead-in
+    followed by a core, plus a shared filler suffix; cores with ``takes_lead_in=False`` stand
+    alone ("trotting forward ...").
 
-    :param id: template id prefix, unique.
-    :param pattern: the frame.
-    :param split: the split that owns this frame.
-    :param weight: relative sampling weight inside its split.
+    :param id: unique id; its first letter says the kind (``L`` lead-in, ``C`` core).
+    :param pattern: the text with slots.
+    :param split: the split that owns this part.
+    :param weight: relative sampling weight.
+    :param question: the lead-in makes the sentence a question ("could you ").
+    :param takes_lead_in: whether a core may follow a lead-in.
     """
 
     id: str
     pattern: str
     split: str = "train"
     weight: float = 1.0
+    question: bool = False
+    takes_lead_in: bool = True
 
     @property
     def names_gait(self) -> bool:
-        """Whether the frame has a gait slot."""
+        """Whether the part has a gait slot."""
         return any(slot in self.pattern for slot in ("{verb}", "{ing}", "{noun}", "{name}"))
 
 
-SKELETONS: tuple[Skeleton, ...] = (
-    Skeleton("s01", "{pre}{verb} {motion}{post}", weight=3.0),
-    Skeleton("s02", "{pre}move {motion} using {noun}{post}"),
-    Skeleton("s03", "{pre}go {motion} with {noun}{post}"),
-    Skeleton("s04", "{pre}I want you to {verb} {motion}{post}"),
-    Skeleton("s05", "{ing} {motion}{post}"),
-    Skeleton("s06", "{pre}switch to {noun} and {vp}{post}"),
-    Skeleton("s07", "{pre}keep {ing} {motion}{post}"),
-    Skeleton("s08", "{pre}start {ing} {motion}{post}"),
-    Skeleton("s09", "{pre}{vp} while {ing}{post}", weight=2.0),
-    Skeleton("s10", "{pre}{vp} using {noun}{post}"),
-    Skeleton("s11", "{pre}{vp} in {noun}{post}"),
-    Skeleton("s12", "{pre}let's {verb} {motion}{post}"),
-    Skeleton("s13", "gait {name}, {motion}{post}"),
-    Skeleton("s14", "{pre}make the robot {verb} {motion}{post}"),
-    Skeleton("s15", "{pre}{verb}, {motion}{post}"),
-    Skeleton("s16", "{name} mode: {motion}{post}"),
-    Skeleton("s17", "{pre}{vp}, {ing}{post}"),
-    Skeleton("s18", "{pre}I'd like you to {vp} with {noun}{post}"),
-    Skeleton("s19", "{pre}{vp} and keep {ing}{post}"),
-    Skeleton("s20", "{pre}time to {verb}: {motion}{post}"),
-    Skeleton("s21", "{pre}the next command is to {verb} {motion}{post}"),
-    Skeleton("s22", "{pre}get into {noun} and {vp}{post}"),
-    Skeleton("s23", "{pre}{verb} {motion}, if you can{post}"),
-    Skeleton("s24", "{pre}{vp}{post}", weight=0.6),
-    Skeleton("s25", "{pre}walk {motion}{post}", weight=0.4),
-    Skeleton("s26", "{pre}move {motion}{post}", weight=0.4),
-    Skeleton("v01", "{pre}what I need is for you to {verb} {motion}{post}", "val"),
-    Skeleton("v02", "{pre}{vp}, and do it while {ing}{post}", "val"),
-    Skeleton("v03", "{pre}set your gait to {name} and {vp}{post}", "val"),
-    Skeleton("v04", "{pre}just {vp}{post}", "val", weight=0.4),
-    Skeleton("t01", "{pre}proceed to {verb} {motion}{post}", "test"),
-    Skeleton("t02", "{pre}{vp} while maintaining {noun}{post}", "test"),
-    Skeleton("t03", "{pre}change the gait to {name}, then {vp}{post}", "test"),
-    Skeleton("t04", "{pre}your task: {vp}{post}", "test", weight=0.4),
+def _lead_ins(split: str, start: int, patterns: Sequence[str], questions: Sequence[str] = ()) -> tuple[FramePart, ...]:
+    parts = [FramePart(f"L{start + i:02d}", p, split) for i, p in enumerate(patterns)]
+    parts += [FramePart(f"L{start + len(parts) + i:02d}", p, split, question=True) for i, p in enumerate(questions)]
+    return tuple(parts)
+
+
+LEAD_INS: tuple[FramePart, ...] = (
+    FramePart("L00", "", weight=6.0),
+    *_lead_ins("train", 1, (
+        "please ", "now ", "robot, ", "hey robot, ", "okay, ", "alright, ", "I want you to ",
+        "I'd like you to ", "I need you to ", "let's ", "make the robot ", "time to ",
+        "the next command is to ", "you should ", "try to ", "your job is to ", "it's time to ",
+        "when you're ready, ", "on my mark, ", "listen up: ", "next, ", "and now ",
+        "for the next test, ", "command: ", "robot, please ", "okay robot, now ", "go on and ",
+        "be a good robot and ", "I'd love for you to ", "you're going to ", "go ahead and ",
+    ), ("could you ", "can you ", "would you ", "would you kindly ", "could you please ")),
+    *_lead_ins("val", 40, ("what I need is for you to ", "kindly ", "so, "), ("I would love it if you could ",)),
+    *_lead_ins("test", 50, ("proceed to ", "your task is to ", "I'm asking you to ", "attention robot: "),
+               ("would it be possible to ",)),
+)  # fmt: skip
+"""Sentence openings, each owned by one split (the first half of the template split rule)."""
+
+CORES: tuple[FramePart, ...] = (
+    FramePart("C01", "{verb} {motion}", weight=4.0),
+    FramePart("C02", "move {motion} using {noun}"),
+    FramePart("C03", "go {motion} with {noun}"),
+    FramePart("C04", "switch to {noun} and {vp}"),
+    FramePart("C05", "keep {ing} {motion}"),
+    FramePart("C06", "start {ing} {motion}"),
+    FramePart("C07", "{vp} while {ing}", weight=2.0),
+    FramePart("C08", "{vp} using {noun}"),
+    FramePart("C09", "{vp} in {noun}"),
+    FramePart("C10", "{verb}, {motion}"),
+    FramePart("C11", "{vp}, {ing}"),
+    FramePart("C12", "{vp} with {noun}"),
+    FramePart("C13", "{vp} and keep {ing}"),
+    FramePart("C14", "get into {noun} and {vp}"),
+    FramePart("C15", "{verb} {motion}, if you can"),
+    FramePart("C16", "use {noun} to {vp}"),
+    FramePart("C17", "{verb}: {motion}"),
+    FramePart("C18", "{vp} as you {verb}"),
+    FramePart("C19", "{vp}", weight=1.5),
+    FramePart("C20", "walk {motion}", weight=0.5),
+    FramePart("C21", "move {motion}", weight=0.5),
+    FramePart("C22", "{ing} {motion}", takes_lead_in=False),
+    FramePart("C23", "gait {name}, {motion}", takes_lead_in=False),
+    FramePart("C24", "{name} mode: {motion}", takes_lead_in=False),
+    FramePart("C40", "{vp}, and do it while {ing}", "val"),
+    FramePart("C41", "set your gait to {name} and {vp}", "val"),
+    FramePart("C42", "just {vp}", "val", weight=0.5),
+    FramePart("C43", "{name}: {motion}", "val", takes_lead_in=False),
+    FramePart("C50", "{vp} while maintaining {noun}", "test"),
+    FramePart("C51", "change the gait to {name}, then {vp}", "test"),
+    FramePart("C52", "calmly {vp}", "test", weight=0.5),
+    FramePart("C53", "{motion}, {ing}", "test", takes_lead_in=False),
 )
-"""Every sentence frame, with the split it belongs to (the template half of the split rule)."""
+"""Core clauses, each owned by one split (the second half of the template split rule)."""
 
 
 @dataclass(frozen=True)
@@ -566,7 +589,7 @@ class Instruction:
     :param wz: yaw rate (counter-clockwise positive), rad/s, in
         :data:`~dmloco_gym.gaits.WZ_RANGE`.
     :param gait: one of :data:`~dmloco_gym.gaits.GAITS`.
-    :param template_id: ``"<skeleton id>/<motion phrase id>"``.
+    :param template_id: ``"<lead-in id>+<core id>/<motion phrase id>"``.
     :param speed_forms: how each stated speed is written, in order: a combo
         (``"digits+m/s"``), ``"vague:<phrase>"`` or ``"unspecified"``.
     :param split: ``"train"``, ``"val"`` or ``"test"``.
@@ -639,7 +662,7 @@ def _fill_motion(motion: MotionPhrase, split: str, rng: random.Random):
     }
     for placeholder in order:
         axis = {"{xs}": "vx", "{ys}": "vy", "{ws}": "wz"}[placeholder]
-        speed = _speed_phrase(axis, split, rng, allow_unspecified=True)
+        speed = _speed_phrase(axis, split, rng)
         slots[placeholder[1:-1]] = speed.text
         command[axis] = sign[axis] * speed.magnitude
         forms.append(speed.form)
@@ -660,18 +683,31 @@ def _fill_gait(gait: str, rng: random.Random) -> dict[str, str]:
     }
 
 
-def _make_instruction(skeleton: Skeleton, split: str, rng: random.Random) -> Instruction:
-    gait = rng.choice(GAITS) if skeleton.names_gait else DEFAULT_GAIT
-    motion = _draw_motion(rng, verb_phrase="{vp}" in skeleton.pattern)
+def _draw_frame(split: str, rng: random.Random) -> tuple[FramePart, FramePart]:
+    """A (lead-in, core) pair allowed in ``split``: train parts only for train; for val and
+    test, train or own parts with at least one own part."""
+    allowed = ("train",) if split == "train" else ("train", split)
+    cores = [c for c in CORES if c.split in allowed]
+    leads = [lead for lead in LEAD_INS if lead.split in allowed]
+    while True:
+        core = rng.choices(cores, [c.weight for c in cores])[0]
+        lead = rng.choices(leads, [lead.weight for lead in leads])[0] if core.takes_lead_in else LEAD_INS[0]
+        if split == "train" or split in (core.split, lead.split):
+            return lead, core
+
+
+def _make_instruction(split: str, rng: random.Random) -> Instruction:
+    lead, core = _draw_frame(split, rng)
+    gait = rng.choice(GAITS) if core.names_gait else DEFAULT_GAIT
+    motion = _draw_motion(rng, verb_phrase="{vp}" in core.pattern)
     motion_text, command, forms = _fill_motion(motion, split, rng)
-    pre = rng.choice(PREFIXES) if "{pre}" in skeleton.pattern else ""
-    post = rng.choice(SUFFIXES)
-    slots = {"pre": pre, "post": post, "motion": motion_text, "vp": motion_text}
-    text = skeleton.pattern.format(**slots, **_fill_gait(gait, rng))
-    text = _finish_sentence(text, question=pre in QUESTION_PREFIXES, rng=rng)
+    pattern = lead.pattern + core.pattern + rng.choice(SUFFIXES)
+    text = pattern.format(motion=motion_text, vp=motion_text, **_fill_gait(gait, rng))
+    text = _finish_sentence(text, question=lead.question, rng=rng)
     values = validate_command((command["vx"], command["vy"], command["wz"]))
     vx, vy, wz = (round(float(v), 6) + 0.0 for v in values)  # + 0.0 turns -0.0 into 0.0
-    return Instruction(text, vx, vy, wz, gait, f"{skeleton.id}/{motion.id}", forms, split)
+    template_id = f"{lead.id}+{core.id}/{motion.id}"
+    return Instruction(text, vx, vy, wz, gait, template_id, forms, split)
 
 
 def generate_corpus(seed: int = 0, n: int = 3000) -> list[Instruction]:
@@ -687,14 +723,12 @@ def generate_corpus(seed: int = 0, n: int = 3000) -> list[Instruction]:
     seen: set[str] = set()
     corpus: list[Instruction] = []
     for split, size in _split_sizes(n).items():
-        frames = [s for s in SKELETONS if s.split == split]
-        weights = [s.weight for s in frames]
         count, attempts = 0, 0
         while count < size:
             attempts += 1
             if attempts > 50 * size:
                 raise RuntimeError(f"could not draw {size} distinct {split} instructions")
-            instruction = _make_instruction(rng.choices(frames, weights)[0], split, rng)
+            instruction = _make_instruction(split, rng)
             if instruction.text.lower() in seen:
                 continue
             seen.add(instruction.text.lower())
@@ -713,7 +747,7 @@ class Distractor:
     """A sentence that asks for no locomotion; the encoder must flag it, not guess a gait.
 
     :param text: the sentence.
-    :param template_id: its template; templates are split like :data:`SKELETONS`.
+    :param template_id: its template; templates are owned by one split, like :data:`CORES`.
     :param split: ``"train"``, ``"val"`` or ``"test"``.
     """
 
@@ -807,9 +841,9 @@ def _make_distractor(template_id: str, rng: random.Random) -> Distractor:
             text = text.replace(slot, rng.choice(choices), 1)
     text = text.replace("{number}", str(rng.randint(1, 12)))
     text = text.replace("{mash}", _random_mash(rng))
-    pre = rng.choice(PREFIXES) if "{pre}" in text else ""
-    text = text.replace("{pre}", pre)
-    return Distractor(_finish_sentence(text, pre in QUESTION_PREFIXES, rng), template_id, split)
+    lead = rng.choice([lead for lead in LEAD_INS if lead.split == "train"]) if "{pre}" in text else LEAD_INS[0]
+    text = text.replace("{pre}", lead.pattern)
+    return Distractor(_finish_sentence(text, lead.question, rng), template_id, split)
 
 
 def generate_distractors(seed: int = 0, n: int = 750) -> list[Distractor]:
@@ -843,26 +877,6 @@ DATASET_DIR: Path = Path(__file__).resolve().parent.parent / "datasets" / "instr
 """Where :func:`write_corpus` puts the corpus by default."""
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
-
-    A reader never sees a half-written file; the file gets the usual ``0o666 & ~umask`` mode.
-    """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            stream.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def _jsonl(rows: Iterable[Instruction | Distractor]) -> str:
     return "".join(row.to_json() + "\n" for row in rows)
 
@@ -871,9 +885,11 @@ def _readme(corpus: Sequence[Instruction], distractors: Sequence[Distractor], se
     """README text for the dataset folder, generated from the code so it cannot drift."""
     counts = {s: sum(i.split == s for i in corpus) for s in SPLITS}
     neg = {s: sum(d.split == s for d in distractors) for s in SPLITS}
-    frames = {s: ", ".join(k.id for k in SKELETONS if k.split == s) for s in SPLITS}
+    parts = {s: [p for p in (*LEAD_INS, *CORES) if p.split == s] for s in SPLITS}
+    quoted = {s: ", ".join(f"{p.id} `{p.pattern.strip()}`" for p in parts[s]) for s in ("val", "test")}
+    train_leads = sum(p.id.startswith("L") for p in parts["train"])
     vague = "\n".join(f"| {p} | {v:g} |" for p, v in VAGUE_SPEEDS.items())
-    held = "\n".join(f"- {s}: " + ", ".join(f"`{c}`" for c in sorted(HELD_OUT_COMBOS[s])) for s in ("val", "test"))
+    held = "\n".join(f"   - {s}: " + ", ".join(f"`{c}`" for c in sorted(HELD_OUT_COMBOS[s])) for s in ("val", "test"))
     return f"""# Locomotion instruction corpus
 
 Generated by `dmloco_gym.language.write_corpus` (seed {seed}); do not edit by hand, rerun
@@ -902,13 +918,18 @@ The goal vector of a line is `dmloco_gym.gaits.make_goal(vx, vy, wz, gait)`.
 
 ## Split rule (8 : 1 : 1)
 
-1. Sentence frames are owned by one split: train {frames["train"]}; val {frames["val"]};
-   test {frames["test"]}. Val and test phrasing frames never occur in train.
+1. A frame is a lead-in plus a core clause (`dmloco_gym.language.LEAD_INS`, `CORES`), each
+   owned by one split; `template_id` is `<lead-in>+<core>/<motion phrase>`. Train uses train
+   parts only; a val (test) line uses at least one val (test) part and otherwise train parts,
+   so no val or test frame occurs in train. Parts by split:
+   - train: {train_leads} lead-ins and {len(parts["train"]) - train_leads} cores;
+   - val: {quoted["val"]};
+   - test: {quoted["test"]}.
 2. These number-form/unit pairings occur only in the named split (about half of the numeric
    speeds there use one); their parts occur in train in other pairings:
 {held}
-3. Gait synonyms, direction words, politeness and the vague-speed table are shared; no text
-   occurs twice.
+3. Gait synonyms, direction words, motion phrases, suffixes and the vague-speed table are
+   shared; no text occurs twice.
 
 ## Vague speeds
 
@@ -924,7 +945,7 @@ with no stated speed uses {UNSPECIFIED_SPEED:g}.
 def write_corpus(directory: str | os.PathLike = DATASET_DIR, seed: int = 0, n: int = 3000) -> dict[str, Path]:
     """Write the corpus and distractors as JSON lines plus a README into ``directory``.
 
-    Files are written atomically (temporary file, then ``os.replace``).
+    Files are written atomically (:func:`dmloco_gym.io.atomic_write_text`).
 
     :param directory: target folder, created if missing.
     :param seed: random seed of :func:`generate_corpus` and :func:`generate_distractors`.
@@ -938,7 +959,7 @@ def write_corpus(directory: str | os.PathLike = DATASET_DIR, seed: int = 0, n: i
     texts = {f"{s}.jsonl": _jsonl(i for i in corpus if i.split == s) for s in SPLITS}
     texts |= {f"distractors_{s}.jsonl": _jsonl(d for d in distractors if d.split == s) for s in SPLITS}
     texts["README.md"] = _readme(corpus, distractors, seed)
-    return {name: atomic_write_bytes(directory / name, text.encode("utf-8")) for name, text in texts.items()}
+    return {name: atomic_write_text(directory / name, text) for name, text in texts.items()}
 
 
 def load_corpus(directory: str | os.PathLike = DATASET_DIR) -> dict[str, list[Instruction]]:

@@ -1,11 +1,11 @@
 """Train the language goal encoder and report it on the val and test splits.
 
     python examples/train_language_encoder.py                # full model, writes the asset
-    python examples/train_language_encoder.py --epochs 20 --out-path /tmp/enc.pt --no-ablation
+    python examples/train_language_encoder.py --epochs 20 --out-path /tmp/enc.pt --ablations ''
 
 Writes ``examples/results/language_encoder.{md,json}`` and the weights (default
-``dmloco_algos/assets/language_encoder.pt``). With ``--ablation`` (default on) it also trains
-the same head without the number path, on the sentence embedding alone, and reports it beside.
+``dmloco_algos/assets/language_encoder.pt``). ``--ablations`` trains extra heads
+for comparison (default: the paper's sentence-embedding MLP) and reports them beside.
 """
 
 from __future__ import annotations
@@ -33,6 +33,12 @@ from dmloco_gym.gaits import GAITS  # noqa: E402
 from dmloco_gym.language import DATASET_DIR, write_corpus  # noqa: E402
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
+ABLATIONS: dict[str, tuple[str, dict]] = {
+    "sentence": ("MiniLM sentence embedding + MLP (paper design)", {"readout": "sentence"}),
+    "tokens_no_numbers": ("token readout, no number reader", {"use_numbers": False}),
+}
+"""Extra heads for comparison: report label and :class:`EncoderConfig` overrides."""
+SHIPPED_LABEL = "token readout + number reader (shipped)"
 
 
 @dataclass
@@ -49,11 +55,11 @@ class Args:
     """where language_encoder.md and language_encoder.json go"""
     seed: int = 0
     """seed of initialisation and minibatch order"""
-    epochs: int = 200
+    epochs: int = 150
     """passes over the train split"""
     batch_size: int = 128
     """minibatch size"""
-    learning_rate: float = 1e-3
+    learning_rate: float = 2e-3
     """Adam step size"""
     weight_decay: float = 1e-4
     """Adam L2 penalty"""
@@ -61,16 +67,20 @@ class Args:
     """weight of the velocity MSE in the alignment loss"""
     gait_weight: float = 1.0
     """weight of the gait cross-entropy in the alignment loss"""
-    hidden: int = 128
+    hidden: int = EncoderConfig.hidden
     """hidden width of the MLPs"""
-    ablation: bool = True
-    """also train a sentence-embedding-only head (no number path) and report it"""
+    window: int = EncoderConfig.window
+    """word pieces either side seen by each layer of the window MLP"""
+    ablations: str = "sentence"
+    """comma-separated extra heads to train and report beside the shipped one: "sentence" (the
+    paper's MLP on the pooled sentence embedding), "tokens_no_numbers" (token readout without
+    the number reader); "" for none"""
     threads: int = 1
     """torch CPU threads"""
 
 
 def parse_args() -> Args:
-    """Command-line flags from the fields of :class:`Args` (``--epochs 50``, ``--no-ablation``)."""
+    """Command-line flags from the fields of :class:`Args` (``--epochs 50``, ``--no-regenerate-corpus``)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
@@ -109,7 +119,7 @@ def _summary_rows(name: str, metrics: dict) -> list[str]:
     return rows
 
 
-def write_report(args: Args, full: dict, ablation: dict | None) -> tuple[Path, Path]:
+def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Path, Path]:
     """Write the Markdown and JSON results; return their paths."""
     results_dir = Path(args.results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
@@ -132,10 +142,10 @@ def write_report(args: Args, full: dict, ablation: dict | None) -> tuple[Path, P
         "",
         "| model | split | instructions | gait accuracy | MAE vx | MAE vy | MAE wz | distractors rejected |",
         "|---|---|---|---|---|---|---|---|",
-        *_summary_rows("MiniLM + number reader (shipped)", full),
+        *_summary_rows(SHIPPED_LABEL, full),
     ]
-    if ablation:
-        lines += _summary_rows("MiniLM sentence embedding only", ablation)
+    for name, metrics in ablations.items():
+        lines += _summary_rows(ABLATIONS[name][0], metrics)
     lines += ["", "Bars on the test split: " + ", ".join(f"{k}: {'met' if ok else 'NOT met'}" for k, ok in bars.items()), ""]
     for split in ("val", "test"):
         lines += [f"## Confusion matrix, {split} (instructions and distractors)", "", *_confusion_table(full[split]), ""]
@@ -145,7 +155,7 @@ def write_report(args: Args, full: dict, ablation: dict | None) -> tuple[Path, P
         "args": dataclasses.asdict(args),
         "gaits": list(GAITS),
         "full": {k: v for k, v in full.items() if k != "history"},
-        "ablation_sentence_only": {k: v for k, v in ablation.items() if k != "history"} if ablation else None,
+        "ablations": {name: {k: v for k, v in m.items() if k != "history"} for name, m in ablations.items()},
         "bars_met": bars,
     }
     json_path = results_dir / "language_encoder.json"
@@ -163,12 +173,14 @@ def main() -> None:
         learning_rate=args.learning_rate, weight_decay=args.weight_decay,
         velocity_weight=args.velocity_weight, gait_weight=args.gait_weight, progress=True,
     )  # fmt: skip
-    full = train_language_encoder(out_path=args.out_path, config=EncoderConfig(hidden=args.hidden), **training)
-    ablation = None
-    if args.ablation:
-        sentence_only = EncoderConfig(hidden=args.hidden, use_quantities=False)
-        ablation = train_language_encoder(out_path=None, config=sentence_only, **training)
-    markdown, json_path = write_report(args, full, ablation)
+    full = train_language_encoder(out_path=args.out_path, config=EncoderConfig(hidden=args.hidden, window=args.window), **training)
+    ablations = {}
+    for name in filter(None, (a.strip() for a in args.ablations.split(","))):
+        if name not in ABLATIONS:
+            raise ValueError(f"unknown ablation {name!r}; expected some of {list(ABLATIONS)}")
+        config = EncoderConfig(hidden=args.hidden, window=args.window, **ABLATIONS[name][1])
+        ablations[name] = train_language_encoder(out_path=None, config=config, **training)
+    markdown, json_path = write_report(args, full, ablations)
     print(markdown.read_text(encoding="utf-8"))
     print(f"wrote {args.out_path}, {markdown}, {json_path}")
     encoder = LanguageGoalEncoder.load(args.out_path)
