@@ -1,8 +1,8 @@
 """DMLoco algorithms: gait experts, the diffusion policy, DPPO finetuning, language goals.
 
 Importing the package registers its named policies with ``dmloco_gym.policies`` (``expert-trot``,
-``expert-bound``, ``expert-pace``, ``expert-pronk``, ``dmloco-pretrained``, ``diffuseloco``), for
-``dmloco evaluate``.
+``expert-bound``, ``expert-pace``, ``expert-pronk``, ``dmloco-pretrained``, ``diffuseloco``,
+``dmloco-lang``), for ``dmloco evaluate``.
 """
 
 from functools import partial
@@ -15,5 +15,6 @@ for _gait in GAITS:
     register_policy(f"expert-{_gait}", partial(load_expert, _gait))
 register_policy("dmloco-pretrained", "dmloco_algos.diffusion.policy:load_pretrained")
 register_policy("diffuseloco", "dmloco_algos.diffusion.policy:load_diffuseloco")
+register_policy("dmloco-lang", "dmloco_algos.language_policy:load_dmloco_lang")
 
 __all__ = ["ExpertConfig", "ExpertPolicy", "load_expert", "train_expert"]

@@ -54,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     collect.set_defaults(run=run_collect)
 
     run = subparsers.add_parser("run", help="drive the robot from English instructions")
-    run.add_argument("--policy", default="reference", help="policy name or SB3 .zip path")
+    run.add_argument("--policy", default="dmloco-lang", help="policy name or SB3 .zip path")
     run.add_argument("--instruction", default="trot forward at 0.5 m/s", help="what the robot should do")
     run.add_argument(
         "--interactive", action="store_true", help="read new instructions from standard input while it runs"
@@ -132,7 +132,7 @@ def run_language(args: argparse.Namespace) -> int:
     from dmloco_gym.wrappers import LanguageGoalWrapper
 
     policy = load_policy(args.policy)
-    encoder = LanguageGoalEncoder.pretrained()
+    encoder = getattr(policy, "encoder", None) or LanguageGoalEncoder.pretrained()
     seconds = 3600.0 if args.interactive else args.seconds
     env = LanguageGoalWrapper(make_live_env("DMLoco-MultiGait-v0", policy, seconds, render=bool(args.video)), encoder)
     instructions: queue.Queue[str | None] = queue.Queue()

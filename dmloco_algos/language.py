@@ -31,9 +31,14 @@ Shapes (B batch, T word pieces, K = ``max_quantities`` number slots, E = 384, C 
 
 Alignment loss (:func:`alignment_loss`)
 ---------------------------------------
-``velocity_weight * MSE(velocity, (vx, vy, wz)) + gait_weight * CE(logits, class)`` with
-``velocity_weight = 10`` and ``gait_weight = 1`` by default; the MSE (m/s and rad/s) runs over
-instructions only, the cross-entropy over instructions and distractors (class ``none``).
+The paper's velocity regression plus gait classification, with the velocity split into
+"does this axis move" and "how fast"::
+
+    velocity_weight * MSE(speed, target) + moves_weight * BCE(moves, target != 0) + gait_weight * CE(logits, class)
+
+with weights 10, 1 and 1 by default. The MSE (m/s and rad/s) runs over the moving axes of
+instructions, the BCE over every axis of instructions, the cross-entropy over instructions and
+distractors (class ``none``).
 
 Input without locomotion meaning (:meth:`LanguageGoalEncoder.interpret`)
 -------------------------------------------------------------------------
@@ -82,7 +87,7 @@ from dmloco_gym.language import (
     load_distractors,
 )
 
-FORMAT_VERSION: int = 1
+FORMAT_VERSION: int = 2
 """Version of the checkpoint layout written by :meth:`LanguageGoalEncoder.save`."""
 EMBEDDING_MODEL: str = "all-MiniLM-L6-v2"
 EMBEDDING_DIM: int = 384
@@ -478,11 +483,17 @@ class GoalHead(nn.Module):
         logits     = logsumexp over t of [evidence_t, null_evidence]        (B, C)
         h_k        = mean of h_t over the word pieces of number k           (B, K, H)
         score, offset, coefficient = candidate_layer(h_j)                   (B, J, 3) each
-        velocity_a = sum_j softmax_j(score_ja | null_score_a) * (offset_ja + coefficient_ja * value_j)
+        moves_a    = logsumexp_j(score_ja) - null_score_a    log-odds that axis a moves   (B, 3)
+        speed_a    = sum_j softmax_j(score_ja) * (offset_ja + coefficient_ja * value_j)   (B, 3)
+        velocity_a = speed_a if moves_a > 0 else 0
 
-    over candidates j = word pieces outside numbers (``value_j = 0``), then numbers, then a null
-    candidate with a learned score and zero proposal, for a still axis.
-    ``readout="sentence"``: ``sentence_mlp(sentence) -> [logits, velocity]``, the paper's design.
+    over candidates j = word pieces outside numbers (``value_j = 0``), then numbers; the learned
+    ``null_score`` is the evidence for a still axis. Whether an axis moves and how fast are
+    separate outputs, trained separately (:func:`alignment_loss`) and combined by a hard
+    decision: a soft ``P(moves) * speed`` lets training trade one against the other, and new
+    phrasings then come out too slow ("bound backwards slowly" at -0.12 m/s instead of -0.3).
+    ``readout="sentence"``: ``sentence_mlp(sentence) -> [logits, moves, speed]``, the paper's
+    design with the same three outputs.
 
     :param config: sizes and options.
     """
@@ -493,7 +504,7 @@ class GoalHead(nn.Module):
         hidden, classes = config.hidden, len(CLASSES)
         if config.readout == "sentence":
             self.sentence_mlp = nn.Sequential(
-                nn.Linear(EMBEDDING_DIM, hidden), nn.ReLU(), nn.Dropout(config.dropout), nn.Linear(hidden, classes + 3)
+                nn.Linear(EMBEDDING_DIM, hidden), nn.ReLU(), nn.Dropout(config.dropout), nn.Linear(hidden, classes + 6)
             )  # fmt: skip
             return
         width = 2 * config.window + 1
@@ -510,7 +521,15 @@ class GoalHead(nn.Module):
         self.null_evidence = nn.Parameter(torch.zeros(classes))
         self.null_score = nn.Parameter(torch.zeros(3))
 
-    def forward(
+    def forward(self, **features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Class logits (B, C) and velocity ``(vx, vy, wz)`` (B, 3), unclipped.
+
+        Arguments as in :class:`TextFeatures`; an axis whose ``moves`` log-odds are not positive is 0.
+        """
+        logits, moves, speed = self.outputs(**features)
+        return logits, torch.where(moves > 0, speed, torch.zeros_like(speed))
+
+    def outputs(
         self,
         sentence: torch.Tensor,
         tokens: torch.Tensor,
@@ -519,14 +538,12 @@ class GoalHead(nn.Module):
         kinds: torch.Tensor,
         values: torch.Tensor,
         mask: torch.Tensor,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Class logits (B, C) and velocity ``(vx, vy, wz)`` (B, 3), unclipped.
-
-        Arguments as in :class:`TextFeatures`.
-        """
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Class logits (B, C), per-axis log-odds that the axis moves (B, 3) and its speed if it does (B, 3)."""
         if self.config.readout == "sentence":
             out = self.sentence_mlp(sentence)
-            return out[:, : len(CLASSES)], out[:, len(CLASSES) :]
+            classes = len(CLASSES)
+            return out[:, :classes], out[:, classes : classes + 3], out[:, classes + 3 :]
         batch, slots = len(sentence), kinds.shape[1]
         real = token_mask.unsqueeze(-1)
         slot = token_slot.long() if self.config.use_numbers else torch.zeros_like(token_slot, dtype=torch.long)
@@ -547,32 +564,42 @@ class GoalHead(nn.Module):
         out = self.candidate_layer(torch.cat([h, number_h], 1)).view(batch, -1, 3, 3)
         score = out[..., 0].masked_fill(~keep.unsqueeze(-1), -math.inf)
         proposal = out[..., 1] + out[..., 2] * value.unsqueeze(-1)  # value is 0 for a word piece
-        score = torch.cat([score, self.null_score.expand(batch, 1, 3)], 1)
-        proposal = torch.cat([proposal, proposal.new_zeros(batch, 1, 3)], 1)
-        velocity = (score.softmax(dim=1) * proposal).sum(dim=1)
-        return logits, velocity
+        moves = torch.logsumexp(score, dim=1) - self.null_score
+        speed = (score.softmax(dim=1) * proposal).sum(dim=1)
+        return logits, moves, speed
 
 
 def alignment_loss(
     logits: torch.Tensor,
-    velocity: torch.Tensor,
+    moves: torch.Tensor,
+    speed: torch.Tensor,
     classes: torch.Tensor,
     target_velocity: torch.Tensor,
     velocity_weight: float = 10.0,
     gait_weight: float = 1.0,
+    moves_weight: float = 1.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """The paper's alignment loss: weighted velocity MSE plus gait cross-entropy.
+    """The paper's alignment loss (velocity MSE plus gait cross-entropy), with the velocity in two parts.
+
+    ``velocity_weight * MSE(speed, target) over moving axes + moves_weight * BCE(moves, target != 0)
+    + gait_weight * CE(logits, class)``; both velocity terms run over instructions only.
 
     :param logits: (B, C) class logits.
-    :param velocity: (B, 3) predicted ``(vx, vy, wz)``.
+    :param moves: (B, 3) log-odds that each axis moves.
+    :param speed: (B, 3) predicted ``(vx, vy, wz)`` of a moving axis.
     :param classes: (B,) class index into :data:`CLASSES`.
     :param target_velocity: (B, 3); ignored on ``none`` rows.
-    :return: the loss and its parts (``mse``, ``ce``) for logging.
+    :return: the loss and its parts (``mse``, ``bce``, ``ce``) for logging.
     """
     ce = nn.functional.cross_entropy(logits, classes)
-    moving = classes != CLASSES.index(NO_LOCOMOTION)
-    mse = ((velocity - target_velocity) ** 2)[moving].mean() if moving.any() else velocity.sum() * 0
-    return velocity_weight * mse + gait_weight * ce, {"mse": mse.item(), "ce": ce.item()}
+    instruction = classes != CLASSES.index(NO_LOCOMOTION)
+    target, moves, speed = target_velocity[instruction], moves[instruction], speed[instruction]
+    axis_moves = target != 0
+    zero = speed.sum() * 0
+    mse = ((speed - target) ** 2)[axis_moves].mean() if axis_moves.any() else zero
+    bce = nn.functional.binary_cross_entropy_with_logits(moves, axis_moves.float()) if len(target) else zero
+    loss = velocity_weight * mse + moves_weight * bce + gait_weight * ce
+    return loss, {"mse": mse.item(), "bce": bce.item(), "ce": ce.item()}
 
 
 # --------------------------------------------------------------------------------------------
@@ -767,10 +794,8 @@ def build_labelled_set(
 def _dataset_loss(head: GoalHead, data: LabelledSet, **weights: float) -> float:
     head.eval()
     with torch.no_grad():
-        logits, velocity = head(**data.features.to_torch())
-        loss, _ = alignment_loss(
-            logits, velocity, torch.as_tensor(data.classes), torch.as_tensor(data.velocity), **weights
-        )
+        outputs = head.outputs(**data.features.to_torch())
+        loss, _ = alignment_loss(*outputs, torch.as_tensor(data.classes), torch.as_tensor(data.velocity), **weights)
     return float(loss)
 
 
@@ -806,18 +831,18 @@ def fit_head(
         epoch_iter = tqdm(epoch_iter, desc="train language head")
     for epoch in epoch_iter:
         head.train()
-        totals = {"loss": 0.0, "mse": 0.0, "ce": 0.0}
+        totals = {"loss": 0.0, "mse": 0.0, "bce": 0.0, "ce": 0.0}
         order = torch.randperm(len(classes), generator=generator)
         batches = order.split(batch_size)
         for batch in batches:
-            logits, velocity = head(**train.features.select(batch.numpy()).to_torch())
-            loss, parts = alignment_loss(logits, velocity, classes[batch], target[batch], **weights)
+            outputs = head.outputs(**train.features.select(batch.numpy()).to_torch())
+            loss, parts = alignment_loss(*outputs, classes[batch], target[batch], **weights)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
             totals["loss"] += loss.item() / len(batches)
-            totals["mse"] += parts["mse"] / len(batches)
-            totals["ce"] += parts["ce"] / len(batches)
+            for name, value in parts.items():
+                totals[name] += value / len(batches)
         val_loss = _dataset_loss(head, val, **weights)
         history.append({"epoch": epoch, **{f"train/{k}": v for k, v in totals.items()}, "val/loss": val_loss})
         if val_loss < best_loss:
@@ -899,8 +924,10 @@ def train_language_encoder(
     :param progress: show a tqdm bar over epochs.
     :return: ``{"val": metrics, "test": metrics, "train_seconds", "n_parameters", "config",
         "history"}`` with the metrics of :func:`evaluate_encoder`.
+
+    Speed: call ``torch.set_flush_denormal(True)`` first (the script does); late in training
+    tiny gradients become subnormal floats and a CPU epoch slows down about threefold.
     """
-    torch.set_num_threads(1)
     config = config or EncoderConfig()
     corpus, distractors = load_corpus(corpus_dir), load_distractors(corpus_dir)
     featurizer = MiniLMFeaturizer(config.max_quantities)

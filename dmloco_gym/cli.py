@@ -42,7 +42,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     evaluate = subparsers.add_parser("evaluate", help="the paper's velocity or transition protocol")
     evaluate.add_argument("--policy", default="reference", help="policy name or SB3 .zip path")
-    evaluate.add_argument("--task", default="velocity", choices=("velocity", "transition"))
+    evaluate.add_argument(
+        "--task",
+        default="velocity",
+        choices=("velocity", "transition", "language"),
+        help="language: the velocity protocol driven by corpus instructions (a policy with an encoder: dmloco-lang)",
+    )
+    evaluate.add_argument(
+        "--split", default="test", choices=("train", "val", "test"), help="instruction split (language task)"
+    )
     evaluate.add_argument("--gait", action="append", help="gait(s) to evaluate (velocity task; default all)")
     evaluate.add_argument("--episodes", type=int, default=100, help="episodes per gait (per pair and speed)")
     evaluate.add_argument("--seed", type=int, default=0)
@@ -74,7 +82,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     """Run an evaluation protocol, print the table and optionally write JSON."""
     from tqdm import tqdm
 
-    from dmloco_gym.evaluation import evaluate_transition, evaluate_velocity, format_table
+    from dmloco_gym.evaluation import evaluate_language, evaluate_transition, evaluate_velocity, format_table
+    from dmloco_gym.language import load_corpus
     from dmloco_gym.gaits import GAITS, gait_index
     from dmloco_gym.policies import load_policy
     from dmloco_gym.registration import EPISODE_STEPS
@@ -90,6 +99,17 @@ def run_evaluate(args: argparse.Namespace) -> int:
         total = len(gaits) * _batches(args.episodes) * EPISODE_STEPS
         with tqdm(total=total, desc="evaluate velocity", unit="step") as bar:
             result = evaluate_velocity(policy, gaits, args.episodes, args.seed, not args.no_randomize, bar.update)
+    elif args.task == "language":
+        encoder = getattr(policy, "encoder", None)
+        if encoder is None:
+            raise ValueError(f"--task language needs a policy with a language encoder (dmloco-lang); {args.policy!r} has none")
+        instructions = load_corpus()[args.split]
+        total = len(GAITS) * _batches(args.episodes) * EPISODE_STEPS
+        with tqdm(total=total, desc=f"evaluate language ({args.split} split)", unit="step") as bar:
+            result = evaluate_language(
+                policy, encoder, instructions, args.episodes, args.seed, not args.no_randomize, bar.update
+            )
+        result["split"] = args.split
     else:
         total = len(TRANSITION_PAIRS) * len(TRANSITION_SPEEDS) * _batches(args.episodes) * EPISODE_STEPS
         with tqdm(total=total, desc="evaluate transition", unit="step") as bar:

@@ -385,7 +385,7 @@ TURN_WORDS: dict[int, tuple[str, ...]] = {
 }
 
 SUFFIXES: tuple[str, ...] = (
-    "", "", "", "", "", " please", " now", " right now", " immediately", ", thanks",
+    "", "", "", "", "", "", "", "", "", "", "", "", " please", " now", " right now", " immediately", ", thanks",
     ", thank you", " for a while", " for a few seconds", " for 5 seconds", " for ten seconds",
     " for 3 s", " for two minutes", " until I say stop",
 )  # fmt: skip
@@ -433,7 +433,7 @@ def _lead_ins(split: str, start: int, patterns: Sequence[str], questions: Sequen
 
 
 LEAD_INS: tuple[FramePart, ...] = (
-    FramePart("L00", "", weight=6.0),
+    FramePart("L00", "", weight=15.0),  # short, direct commands are the common case
     *_lead_ins("train", 1, (
         "please ", "now ", "robot, ", "hey robot, ", "okay, ", "alright, ", "I want you to ",
         "I'd like you to ", "I need you to ", "let's ", "make the robot ", "time to ",
@@ -533,6 +533,7 @@ MOTION_PHRASES: tuple[MotionPhrase, ...] = (
     MotionPhrase("turn.c2", "on the spot, turning {turn} {ws}"),
     MotionPhrase("turn.c3", "in place and rotate {turn} {ws}"),
     MotionPhrase("turn.c4", "while spinning {turn} on the spot {ws}"),
+    MotionPhrase("turn.c5", "while turning {turn} {ws}"),
     MotionPhrase("turn.v1", "turn {turn} {ws} on the spot"),
     MotionPhrase("turn.v2", "spin {turn} {ws}"),
     MotionPhrase("turn.v3", "rotate {turn} in place {ws}"),

@@ -166,6 +166,7 @@ def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Pa
 def main() -> None:
     args = parse_args()
     torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)  # subnormal gradients late in training slow CPU epochs ~3x
     if args.regenerate_corpus:
         write_corpus(args.corpus_dir, seed=args.corpus_seed)
     training = dict(
