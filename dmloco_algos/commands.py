@@ -51,6 +51,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     collect.add_argument(
         "--sample", action="store_true", help=f"the small committed test dataset {SAMPLE_ID}: 1 episode of 2 s per gait"
     )
+    collect.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="execute expert action + N(0, SIGMA^2), keep the expert's label in infos (DART); writes only "
+        "dmloco/aliengo-multigait-dart-v0",
+    )
     collect.set_defaults(run=run_collect)
 
     run = subparsers.add_parser("run", help="drive the robot from English instructions")
@@ -101,7 +109,7 @@ def run_ship_expert(args: argparse.Namespace) -> int:
 def run_collect(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from dmloco_algos.datasets import collect
+    from dmloco_algos.datasets import DART_DATASET, collect
     from dmloco_gym.policies import load_policy
 
     gaits = args.gait or list(GAITS)
@@ -110,6 +118,8 @@ def run_collect(args: argparse.Namespace) -> int:
         "DMLoco-Gym gait experts (PPO residual on the reference controller)" if args.policy == "expert" else args.policy
     )
     kwargs = {}
+    if args.action_noise:
+        kwargs = dict(names={"multigait": DART_DATASET}, per_gait=False, action_noise=args.action_noise)
     if args.sample:  # short episodes, no quality filter: a fixture for tests, not training data
         kwargs = dict(names={"multigait": SAMPLE_ID}, steps=100, keep_gait_accuracy=0.0, per_gait=False)
     episodes = 1 if args.sample else args.episodes_per_gait

@@ -8,6 +8,13 @@ gait label, the command, foot contacts, base velocities and the episode's random
 Filter: an episode is kept only if it lasted the full 10 s without a fall and followed its gait
 (gait accuracy >= :data:`KEEP_GAIT_ACCURACY` by :mod:`dmloco_gym.metrics`).
 
+Every frame's info also carries ``expert_action``: what the expert asked for at that frame's
+observation (for the last frame too). With ``action_noise`` = sigma > 0 (DART, Laskey et al.
+2017), the env executes ``clip(expert_action + N(0, sigma^2))`` instead, ``actions`` holds what
+was executed, and the expert's label stays in the info: the states then cover the neighbourhood
+of the expert's trajectories that a cloned policy drifts into, each labelled with the expert's
+correction. ``dmloco collect --action-noise SIGMA`` writes :data:`DART_DATASET`.
+
 Datasets live under ``datasets/`` of this repository (``dmloco_gym`` points
 ``MINARI_DATASETS_PATH`` there unless the user set it).
 """
@@ -35,6 +42,8 @@ POLICY_KEYS: tuple[str, ...] = ("state", "goal")
 COLLECT_GROUP: int = 100
 """Collection seeds use their own groups: never the episodes the evaluation protocols run."""
 INFO_KEYS: tuple[str, ...] = ("gait", "command", "foot_contact", "base_lin_vel", "base_ang_vel")
+DART_DATASET: str = f"{NAMESPACE}/aliengo-multigait-dart-v0"
+"""The combined dataset collected with executed-action noise (``dmloco collect --action-noise``)."""
 
 
 def dataset_id(gait: str) -> str:
@@ -78,18 +87,27 @@ def record_episodes(
     seed: int,
     steps: int = EPISODE_STEPS,
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
+    action_noise: float = 0.0,
 ) -> tuple[list[Episode], np.ndarray]:
-    """Run ``num_envs`` episodes at once; returns the episodes and which ones pass the filter."""
+    """Run ``num_envs`` episodes at once; returns the episodes and which ones pass the filter.
+
+    :param action_noise: std of the Gaussian added to the executed action (DART; 0: none).
+    """
+    if not np.isfinite(action_noise) or action_noise < 0:
+        raise ValueError(f"action_noise={action_noise} must be a finite number >= 0")
     env = make_eval_env(env_id, num_envs, policy)
     observation, info = env.reset(seed=seed)
     policy.reset(None)
+    noise = np.random.default_rng(seed)
     frames = {key: [observation[key]] for key in POLICY_KEYS}
     infos = [_info_frame(info)]
     actions, rewards, terms, truncs = [], [], [], []
     alive = np.ones(num_envs, dtype=bool)
     alive_steps = []
     for _ in range(steps):
-        action = policy(observation)
+        label = policy(observation)
+        infos[-1]["expert_action"] = np.asarray(label, dtype=np.float32)
+        action = label if action_noise == 0 else np.clip(label + noise.normal(0.0, action_noise, label.shape), -1, 1)
         observation, reward, terminated, truncated, info = env.step(action)
         for key in POLICY_KEYS:
             frames[key].append(observation[key])
@@ -100,6 +118,7 @@ def record_episodes(
         truncs.append(truncated)
         alive &= ~terminated
         alive_steps.append(alive.copy())
+    infos[-1]["expert_action"] = np.asarray(policy(observation), dtype=np.float32)
     env.close()
     stacked = {key: np.stack(values, axis=1) for key, values in frames.items()}  # (N, T+1, ...)
     info_arrays = _stack_infos(infos)
@@ -165,6 +184,7 @@ def collect_gait(
     progress: Callable[[int], None] | None = None,
     steps: int = EPISODE_STEPS,
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
+    action_noise: float = 0.0,
 ) -> tuple[list[Episode], int]:
     """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run."""
     policy = as_batch_policy(policy)
@@ -179,6 +199,7 @@ def collect_gait(
             episode_seed(seed, COLLECT_GROUP + gait_index(gait), run),
             steps,
             keep_gait_accuracy,
+            action_noise,
         )
         kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
         run += n
@@ -235,14 +256,22 @@ def _policy_space(env: gym.Env) -> gym.spaces.Dict:
     return gym.spaces.Dict({key: env.observation_space[key] for key in POLICY_KEYS})
 
 
-def describe(gaits: Sequence[str], episodes: int, algorithm: str, steps: int = EPISODE_STEPS) -> str:
+def describe(
+    gaits: Sequence[str], episodes: int, algorithm: str, steps: int = EPISODE_STEPS, action_noise: float = 0.0
+) -> str:
+    noise = (
+        f"Executed actions carry Gaussian noise of std {action_noise:g} (DART); infos['expert_action'] holds "
+        "the expert's label for every frame. "
+        if action_noise
+        else "infos['expert_action'] repeats the expert's action for every frame. "
+    )
     return (
         f"Aliengo ({', '.join(gaits)}) expert demonstrations from DMLoco-Gym: {episodes} complete "
         f"{steps * 0.02:g} s episodes at 50 Hz, "
         f"commands uniform in vx [-1, 1], vy [-0.6, 0.6] m/s, wz [-0.5, 0.5] rad/s, domain randomization on. "
         f"Collected with {algorithm}. Kept only episodes without a fall whose gait accuracy is >= {KEEP_GAIT_ACCURACY}. "
-        f"Observations: policy-facing frames 'state' (42) and 'goal' (7); infos: gait, command, foot_contact, "
-        f"base_lin_vel, base_ang_vel, randomization."
+        f"{noise}Observations: policy-facing frames 'state' (42) and 'goal' (7); infos: gait, command, "
+        f"foot_contact, base_lin_vel, base_ang_vel, randomization, expert_action."
     )
 
 
@@ -256,18 +285,27 @@ def collect(
     steps: int = EPISODE_STEPS,
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
     per_gait: bool = True,
+    action_noise: float = 0.0,
 ) -> dict[str, Any]:
     """Build the per-gait datasets and the combined one; returns {dataset id: dataset}.
 
     :param policies: gait -> the policy that demonstrates it.
     :param names: gait (and ``"multigait"``) -> dataset id, default :func:`dataset_id`.
     :param per_gait: also write one dataset per gait (else only the combined one).
+    :param action_noise: DART noise on the executed actions (see the module docstring).
     """
     names = names or {gait: dataset_id(gait) for gait in list(policies) + ["multigait"]}
     out, everything = {}, []
     for gait, policy in policies.items():
         kept, _ = collect_gait(
-            policy, gait, episodes_per_gait, seed, progress=progress, steps=steps, keep_gait_accuracy=keep_gait_accuracy
+            policy,
+            gait,
+            episodes_per_gait,
+            seed,
+            progress=progress,
+            steps=steps,
+            keep_gait_accuracy=keep_gait_accuracy,
+            action_noise=action_noise,
         )
         everything.extend(kept)
         if not per_gait:
@@ -277,14 +315,14 @@ def collect(
             kept,
             f"DMLoco-{gait.capitalize()}-v0",
             algorithm,
-            describe([gait], len(kept), algorithm, steps),
+            describe([gait], len(kept), algorithm, steps, action_noise),
         )
     out[names["multigait"]] = write_dataset(
         names["multigait"],
         everything,
         "DMLoco-MultiGait-v0",
         algorithm,
-        describe(list(policies), len(everything), algorithm, steps),
+        describe(list(policies), len(everything), algorithm, steps, action_noise),
     )
     return out
 

@@ -42,7 +42,11 @@ class EpisodeArrays:
 
 
 def load_episodes(dataset_id: str) -> list[EpisodeArrays]:
-    """All episodes of a Minari dataset (through :func:`dmloco_algos.datasets.load`), as float32 arrays."""
+    """All episodes of a Minari dataset (through :func:`dmloco_algos.datasets.load`), as float32 arrays.
+
+    The action targets are the expert's labels ``infos["expert_action"]`` where the dataset has
+    them (they differ from the executed ``actions`` in a DART dataset), else ``actions``.
+    """
     from dmloco_algos.datasets import load
 
     dataset = load(dataset_id)
@@ -50,10 +54,17 @@ def load_episodes(dataset_id: str) -> list[EpisodeArrays]:
         EpisodeArrays(
             state=np.asarray(episode.observations["state"], dtype=np.float32),
             goal=np.asarray(episode.observations["goal"], dtype=np.float32),
-            action=np.asarray(episode.actions, dtype=np.float32),
+            action=_action_targets(episode),
         )
         for episode in dataset.iterate_episodes()
     ]
+
+
+def _action_targets(episode) -> np.ndarray:
+    labels = episode.infos.get("expert_action") if isinstance(episode.infos, dict) else None
+    if labels is None:
+        return np.asarray(episode.actions, dtype=np.float32)
+    return np.asarray(labels, dtype=np.float32)[: len(episode.actions)]
 
 
 def split_episodes(count: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
