@@ -57,6 +57,27 @@ def test_collection_keeps_only_complete_on_gait_episodes(tmp_path, monkeypatch):
     assert all(not e.terminations.any() and e.truncations[-1] for e in loaded.iterate_episodes())
 
 
+def test_dart_collection_executes_noisy_actions_and_keeps_the_expert_label(tmp_path, monkeypatch):
+    from dmloco_algos.diffusion.data import load_episodes
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    policy = ReferenceController()
+    clean, _ = datasets.record_episodes(policy, "DMLoco-Trot-v0", 2, seed=0, steps=40)
+    noisy, _ = datasets.record_episodes(policy, "DMLoco-Trot-v0", 2, seed=0, steps=40, action_noise=0.1)
+    for episode in clean:  # without noise the label is what was executed
+        np.testing.assert_array_equal(episode.infos["expert_action"][:-1], episode.actions)
+    for episode in noisy:
+        labels = episode.infos["expert_action"]
+        assert labels.shape == (41, 12)
+        assert 0.05 < np.std(episode.actions - labels[:-1]) < 0.15
+        assert np.all(np.abs(episode.actions) <= 1.0)
+    with pytest.raises(ValueError, match="action_noise"):
+        datasets.record_episodes(policy, "DMLoco-Trot-v0", 1, seed=0, steps=2, action_noise=float("nan"))
+    datasets.write_dataset("dmloco/t-dart-v0", noisy, "DMLoco-Trot-v0", "test", "test")
+    episodes = load_episodes("dmloco/t-dart-v0")
+    np.testing.assert_allclose(episodes[0].action, noisy[0].infos["expert_action"][:-1], atol=1e-6)
+
+
 def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="dmloco collect"):
