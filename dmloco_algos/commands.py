@@ -62,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     collect.set_defaults(run=run_collect)
 
     run = subparsers.add_parser("run", help="drive the robot from English instructions")
-    run.add_argument("--policy", default="dmloco-lang", help="policy name or SB3 .zip path")
+    run.add_argument("--policy", default="dmloco-lang", help="policy name, SB3 .zip or diffusion-policy .pt path")
     run.add_argument("--instruction", default="trot forward at 0.5 m/s", help="what the robot should do")
     run.add_argument(
         "--interactive", action="store_true", help="read new instructions from standard input while it runs"

@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``demo`` and ``evaluate``."""
     demo = subparsers.add_parser("demo", help="run a policy in simulation with live metrics (and a video)")
     demo.add_argument("--task", default="trot", choices=sorted(TASK_IDS), help="gait or task to run")
-    demo.add_argument("--policy", default="expert-trot", help="policy name or SB3 .zip path")
+    demo.add_argument("--policy", default="expert-trot", help="policy name, SB3 .zip or diffusion-policy .pt path")
     demo.add_argument("--command", nargs=3, type=float, metavar=("VX", "VY", "WZ"), help="velocity command")
     demo.add_argument("--seconds", type=float, default=10.0, help="simulated time")
     demo.add_argument("--seed", type=int, default=1, help="episode seed (seed 0 of trot is one of the expert's 1 %% falls)")
@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.set_defaults(run=run_demo)
 
     evaluate = subparsers.add_parser("evaluate", help="the paper's velocity or transition protocol")
-    evaluate.add_argument("--policy", default="reference", help="policy name or SB3 .zip path")
+    evaluate.add_argument("--policy", default="reference", help="policy name, SB3 .zip or diffusion-policy .pt path")
     evaluate.add_argument(
         "--task",
         default="velocity",

@@ -51,21 +51,39 @@ def _known_names() -> list[str]:
     return sorted(POLICY_REGISTRY)
 
 
+FILE_LOADERS: dict[str, str] = {
+    ".zip": "dmloco_gym.policies:load_sb3_file",
+    ".pt": "dmloco_algos.diffusion.policy:load_pretrained",
+}
+"""File suffix -> ``"module:function"`` taking the path: SB3 models, diffusion-policy checkpoints
+(a shipped policy or a pretraining run's ``checkpoint.pt``, sampled with deterministic DDIM-5)."""
+
+
+def _resolve(entry: str | Callable[..., Any]) -> Callable[..., Any]:
+    if isinstance(entry, str):
+        module, function = entry.split(":")
+        return getattr(importlib.import_module(module), function)
+    return entry
+
+
 def load_policy(name_or_path: str) -> BatchPolicy:
-    """A policy by registered name (see :data:`POLICY_REGISTRY`) or from an SB3 ``.zip`` file."""
+    """A policy by registered name (see :data:`POLICY_REGISTRY`) or from a file (see :data:`FILE_LOADERS`)."""
     names = _known_names()
     if name_or_path in POLICY_REGISTRY:
-        entry = POLICY_REGISTRY[name_or_path]
-        if isinstance(entry, str):
-            module, function = entry.split(":")
-            entry = getattr(importlib.import_module(module), function)
-        return as_batch_policy(entry())
+        return as_batch_policy(_resolve(POLICY_REGISTRY[name_or_path])())
     path = Path(name_or_path)
-    if path.suffix == ".zip" and path.exists():
-        from stable_baselines3 import PPO
+    if path.suffix in FILE_LOADERS and path.exists():
+        return as_batch_policy(_resolve(FILE_LOADERS[path.suffix])(path))
+    raise ValueError(
+        f"unknown policy {name_or_path!r}: not one of {names} and not an existing {'/'.join(FILE_LOADERS)} file"
+    )
 
-        return as_batch_policy(PPO.load(path, device="cpu"))
-    raise ValueError(f"unknown policy {name_or_path!r}: not a file and not one of {names}")
+
+def load_sb3_file(path: str | Path) -> Any:
+    """A PPO model saved by Stable-Baselines3, on the CPU."""
+    from stable_baselines3 import PPO
+
+    return PPO.load(path, device="cpu")
 
 
 @dataclass
