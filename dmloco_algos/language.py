@@ -20,8 +20,10 @@ its speed in a compound command once the sentence frame is new. Two honest chang
 2. **Number reader** (:func:`parse_quantities`). Digits and English number words ("0.5",
    "zero point five", "three quarters", "forty-five") become values, and a unit written right
    after a number is normalised to SI (cm/s -> m/s, deg/s -> rad/s) or marks it a duration or
-   a bare number. The reader never decides which axis a number drives, its sign, whether it is
-   a speed at all, nor anything about gaits or vague words: a number's proposal is
+   a bare number. A vague speed phrase of the documented table (``VAGUE_SPEEDS``: "slowly" 0.3,
+   "at full speed" 1.0) is read as a quantity of kind ``vague`` with the table's magnitude.
+   The reader never decides which axis a quantity drives, its sign, whether it is a speed at
+   all, nor anything about gaits: a quantity's proposal is
    ``offset + coefficient * value`` with offset, coefficient and attention score produced by
    the candidate MLP from the number's MiniLM token embeddings and unit kind (about -1 on
    ``vx`` for "backwards at 0.4 m/s", ignored for "for 5 seconds").
@@ -81,13 +83,14 @@ from dmloco_gym.language import (
     HELD_OUT_COMBOS,
     ONES,
     TENS,
+    VAGUE_SPEEDS,
     Distractor,
     Instruction,
     load_corpus,
     load_distractors,
 )
 
-FORMAT_VERSION: int = 2
+FORMAT_VERSION: int = 4
 """Version of the checkpoint layout written by :meth:`LanguageGoalEncoder.save`."""
 EMBEDDING_MODEL: str = "all-MiniLM-L6-v2"
 EMBEDDING_DIM: int = 384
@@ -101,15 +104,16 @@ STOP_GOAL: np.ndarray = make_goal(0.0, 0.0, 0.0, DEFAULT_GAIT)
 PRETRAINED_PATH: Path = Path(__file__).resolve().parent / "assets" / "language_encoder.pt"
 """The shipped encoder weights, see :meth:`LanguageGoalEncoder.pretrained`."""
 FEATURE_CACHE_DIR: Path = Path(tempfile.gettempdir()) / "dmloco_language_features"
-FEATURES_VERSION: str = "3"
+FEATURES_VERSION: str = "4"
 """Bump when :class:`MiniLMFeaturizer` output changes, to invalidate cached features."""
 
 # --------------------------------------------------------------------------------------------
 # Number reader
 # --------------------------------------------------------------------------------------------
 
-QUANTITY_KINDS: tuple[str, ...] = ("linear", "angular", "duration", "bare")
-"""What the unit after a number says: a speed in m/s, a rate in rad/s, a time in s, nothing."""
+QUANTITY_KINDS: tuple[str, ...] = ("linear", "angular", "duration", "bare", "vague")
+"""What the unit after a number says (a speed in m/s, a rate in rad/s, a time in s, nothing), or
+``vague``: a phrase of the vague-speed table, whose magnitude serves for m/s or rad/s alike."""
 
 # (kind, SI value of one unit, pattern matched right after the number)
 _UNITS: tuple[tuple[str, float, str], ...] = (
@@ -128,6 +132,9 @@ _UNIT_RES = tuple(
 _NUMERAL_RE = re.compile(r"\d+(?:\.\d+)?|\.\d+")
 _TOKEN_RE = re.compile(_NUMERAL_RE.pattern + r"|[a-z]+|[^\sa-z\d]", re.IGNORECASE)
 _ONES = {word: value for value, word in enumerate(ONES)}
+_VAGUE_RE = re.compile(
+    r"\b(?:" + "|".join(re.escape(p) for p in sorted(VAGUE_SPEEDS, key=len, reverse=True)) + r")\b", re.IGNORECASE
+)  # longest phrase first: "very slowly" before "slowly"
 _FRACTION_WORDS = {word: d for d, forms in FRACTIONS.items() for word in forms}
 
 
@@ -231,7 +238,7 @@ def _unit_after(text: str, position: int) -> tuple[str, float, int]:
 
 
 def parse_quantities(text: str) -> list[Quantity]:
-    """Every number in ``text`` with the unit that follows it, in reading order.
+    """Every number in ``text`` with the unit that follows it, and every vague speed phrase, in reading order.
 
     Reads digits ("0.5", ".5", "-0.3"), decimal words ("zero point five", "point three five"),
     cardinals up to 999 ("forty-five", "a hundred"), fractions ("half", "a quarter",
@@ -261,7 +268,11 @@ def parse_quantities(text: str) -> list[Quantity]:
         while j < len(tokens) and tokens[j].start < end:
             j += 1
         i = j
-    return quantities
+    numbers = [(q.start, q.end) for q in quantities]
+    for match in _VAGUE_RE.finditer(lowered):
+        if not any(start < match.end() and match.start() < end for start, end in numbers):
+            quantities.append(Quantity(VAGUE_SPEEDS[match.group()], "vague", match.start(), match.end()))
+    return sorted(quantities, key=lambda q: q.start)
 
 
 # --------------------------------------------------------------------------------------------
@@ -271,7 +282,7 @@ def parse_quantities(text: str) -> list[Quantity]:
 
 @dataclass
 class TextFeatures:
-    """Inputs of :class:`GoalHead` for N texts (T tokens, K number slots, E = 384, Q = 4 kinds).
+    """Inputs of :class:`GoalHead` for N texts (T tokens, K number slots, E = 384, Q = 5 kinds).
 
     :param sentence: (N, E) L2-normalised mean-pooled MiniLM sentence embedding.
     :param tokens: (N, T) x E L2-normalised contextual MiniLM token embeddings.
@@ -521,6 +532,19 @@ class GoalHead(nn.Module):
         self.null_evidence = nn.Parameter(torch.zeros(classes))
         self.null_score = nn.Parameter(torch.zeros(3))
 
+    def _window(self, x: torch.Tensor, real: torch.Tensor) -> torch.Tensor:
+        """The window MLP over (B, T, F) inputs, zeroing padded word pieces after every layer.
+
+        Padding then reads exactly like the convolutions' own zero padding at the sequence end,
+        so a text decodes the same alone and in a batch with longer texts.
+        """
+        h, keep = x.transpose(1, 2), real.transpose(1, 2)
+        for layer in self.window_mlp:
+            h = layer(h)
+            if isinstance(layer, nn.ReLU):
+                h = h * keep
+        return h.transpose(1, 2)
+
     def forward(self, **features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Class logits (B, C) and velocity ``(vx, vy, wz)`` (B, 3), unclipped.
 
@@ -550,7 +574,7 @@ class GoalHead(nn.Module):
         in_slot = (slot.unsqueeze(-1) == torch.arange(1, slots + 1)).float()  # (B, T, K)
         token_kind = in_slot @ kinds  # (B, T, Q)
         x = torch.cat([self.project(tokens), token_kind, in_slot.sum(-1, keepdim=True)], -1) * real
-        h = self.window_mlp(x.transpose(1, 2)).transpose(1, 2) * real  # (B, T, H)
+        h = self._window(x, real)  # (B, T, H)
         words = token_mask.bool() & (slot == 0)
         evidence = self.class_layer(h).masked_fill(~words.unsqueeze(-1), -math.inf)
         evidence = torch.cat([evidence, self.null_evidence.expand(batch, 1, -1)], 1)

@@ -59,6 +59,8 @@ from dmloco_gym.gaits import GAITS, VX_RANGE, VY_RANGE, WZ_RANGE, make_goal, val
 from dmloco_gym.io import atomic_write_text
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
+CORPUS_SIZE: int = 6000
+"""Instructions in the shipped corpus (4,800 / 600 / 600), plus ``CORPUS_SIZE // 4`` distractors."""
 SPLIT_FRACTIONS: dict[str, float] = {"train": 0.8, "val": 0.1, "test": 0.1}
 
 DEFAULT_GAIT: str = "trot"
@@ -711,7 +713,7 @@ def _make_instruction(split: str, rng: random.Random) -> Instruction:
     return Instruction(text, vx, vy, wz, gait, template_id, forms, split)
 
 
-def generate_corpus(seed: int = 0, n: int = 3000) -> list[Instruction]:
+def generate_corpus(seed: int = 0, n: int = CORPUS_SIZE) -> list[Instruction]:
     """Generate ``n`` distinct instructions, split 8:1:1 by the rule in the module docstring.
 
     :param seed: random seed; the same seed gives the same corpus, in the same order.
@@ -943,7 +945,7 @@ with no stated speed uses {UNSPECIFIED_SPEED:g}.
 """
 
 
-def write_corpus(directory: str | os.PathLike = DATASET_DIR, seed: int = 0, n: int = 3000) -> dict[str, Path]:
+def write_corpus(directory: str | os.PathLike = DATASET_DIR, seed: int = 0, n: int = CORPUS_SIZE) -> dict[str, Path]:
     """Write the corpus and distractors as JSON lines plus a README into ``directory``.
 
     Files are written atomically (:func:`dmloco_gym.io.atomic_write_text`).

@@ -55,8 +55,8 @@ class Args:
     """where language_encoder.md and language_encoder.json go"""
     seed: int = 0
     """seed of initialisation and minibatch order"""
-    epochs: int = 150
-    """passes over the train split"""
+    epochs: int = 75
+    """passes over the train split (4,800 instructions and 1,200 distractors)"""
     batch_size: int = 128
     """minibatch size"""
     learning_rate: float = 2e-3

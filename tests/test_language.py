@@ -140,6 +140,9 @@ def test_shipped_corpus_files_are_up_to_date(tmp_path):
         ("point four rad/s", [(0.4, "angular")]),
         ("bounce on all four legs at 0.3", [(4.0, "bare"), (0.3, "bare")]),
         ("at this point, go", []),
+        ("bound backwards very slowly", [(0.1, "vague")]),
+        ("trot as fast as you can for 3 s", [(1.0, "vague"), (3.0, "duration")]),
+        ("a fast breakfast", [(0.7, "vague")]),
     ],
 )
 def test_parse_quantities(text, expected):
@@ -285,6 +288,12 @@ def test_head_zeroes_axes_it_judges_still(readout):
         _, velocity = head(**features)
     assert logits.shape == (2, 5) and moves.shape == speed.shape == velocity.shape == (2, 3)
     torch.testing.assert_close(velocity, torch.where(moves > 0, speed, torch.zeros_like(speed)))
+
+
+def test_decoding_does_not_depend_on_the_batch(encoder):
+    alone = encoder.encode(["bound backwards slowly"])
+    batched = encoder.encode(["bound backwards slowly", "could you please trot forward at zero point six metres per second now"])
+    np.testing.assert_allclose(batched[:1], alone, atol=1e-5)
 
 
 def test_language_policy_exposes_its_encoder():
