@@ -43,7 +43,7 @@ class Args:
     action_horizons: str = "1,4,8,16"
     """Ta values of the second sweep (at To = 30)"""
     steps: int = 5000
-    """optimizer steps per pretraining (short: a full run is 30,000)"""
+    """optimizer steps per pretraining (short: a full run is 20,000)"""
     batch_size: int = 512
     """pretraining batch"""
     episodes: int = 20

@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-PRETRAINED_DATASET: str = "dmloco/aliengo-multigait-expert-v0"
-"""The expert dataset the shipped policy is pretrained on (``dmloco collect`` builds it)."""
+PRETRAINED_DATASET: str = "dmloco/aliengo-multigait-dart-v0"
+"""The expert dataset the shipped policy is pretrained on (``dmloco collect --action-noise 0.1
+--episodes-per-gait 150`` builds it; cloning the clean ``dmloco/aliengo-multigait-expert-v0``
+reached 45 % success, see the README)."""
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,7 @@ class PretrainConfig:
     weight_decay: float = 1e-6
     adam_betas: tuple[float, float] = (0.95, 0.999)
     warmup_steps: int = 500
-    steps: int = 30_000
+    steps: int = 20_000
     val_fraction: float = 0.05
     val_every: int = 500
     val_batches: int = 4
