@@ -157,10 +157,10 @@ class LanguageGoalWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
         instruction = options.pop("instruction", self.instruction)
+        if instruction is not None:  # the goal is a reset option, so every wrapper below sees it
+            goal = self._decode(instruction)
+            options.update(command=tuple(goal[:3]), gait=int(np.argmax(goal[3:])))
         observation, info = self.env.reset(seed=seed, options=options)
-        if instruction is not None:
-            self.set_instruction(instruction)
-            observation = self.env.unwrapped._observation()
         return observation, self._info(info)
 
     def step(self, action: np.ndarray):
@@ -169,11 +169,14 @@ class LanguageGoalWrapper(gym.Wrapper):
 
     def set_instruction(self, text: str) -> Any:
         """Decode ``text`` and make it the goal from the next step on; returns the decoded goal."""
-        decoded = self.encoder.interpret(text)
-        goal = np.asarray(decoded.goal, dtype=np.float64)
+        goal = self._decode(text)
         self.env.unwrapped.set_goal(goal[:3], int(np.argmax(goal[3:])))
-        self.instruction, self.decoded = text, decoded
-        return decoded
+        return self.decoded
+
+    def _decode(self, text: str) -> np.ndarray:
+        self.decoded = self.encoder.interpret(text)
+        self.instruction = text
+        return np.asarray(self.decoded.goal, dtype=np.float64)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         if self.decoded is not None:

@@ -312,3 +312,33 @@ def test_language_evaluation_needs_an_encoder(capsys):
 
     assert main(["evaluate", "--policy", "reference", "--task", "language", "--episodes", "1"]) == 2
     assert "needs a policy with a language encoder" in capsys.readouterr().err
+
+
+class _StubEncoder:
+    """Decodes "pronk" to a pronk in place and anything else to a 0.4 m/s trot."""
+
+    def interpret(self, text):
+        from types import SimpleNamespace
+
+        from dmloco_gym.gaits import make_goal
+
+        gait, vx = ("pronk", 0.0) if "pronk" in text else ("trot", 0.4)
+        return SimpleNamespace(goal=make_goal(vx, 0.0, 0.0, gait), gait=gait, recognized=True, reason="stub")
+
+
+def test_language_wrapper_sets_the_goal_through_a_history_wrapper():
+    import gymnasium as gym
+
+    import dmloco_gym  # noqa: F401
+    from dmloco_gym.wrappers import FrameHistory, LanguageGoalWrapper
+
+    env = LanguageGoalWrapper(FrameHistory(gym.make("DMLoco-MultiGait-v0"), 5), _StubEncoder())
+    observation, info = env.reset(seed=0, options={"instruction": "trot forward"})
+    assert observation["goal"].shape == (5, GOAL_SIZE)
+    np.testing.assert_allclose(observation["goal"][-1], _StubEncoder().interpret("trot").goal, atol=1e-6)
+    assert info["language"]["instruction"] == "trot forward"
+    env.set_instruction("now pronk")
+    observation, _, _, _, info = env.step(np.zeros(12, dtype=np.float32))
+    np.testing.assert_allclose(observation["goal"][-1], _StubEncoder().interpret("pronk").goal, atol=1e-6)
+    assert info["language"]["gait"] == "pronk"
+    env.close()
