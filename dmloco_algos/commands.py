@@ -6,9 +6,8 @@ import argparse
 from dataclasses import fields
 from pathlib import Path
 
+from dmloco_algos.datasets import SAMPLE_DATASET as SAMPLE_ID
 from dmloco_gym.gaits import GAITS
-
-SAMPLE_ID = "dmloco/aliengo-sample-v0"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

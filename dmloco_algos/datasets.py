@@ -42,6 +42,8 @@ POLICY_KEYS: tuple[str, ...] = ("state", "goal")
 COLLECT_GROUP: int = 100
 """Collection seeds use their own groups: never the episodes the evaluation protocols run."""
 INFO_KEYS: tuple[str, ...] = ("gait", "command", "foot_contact", "base_lin_vel", "base_ang_vel")
+SAMPLE_DATASET: str = f"{NAMESPACE}/aliengo-sample-v0"
+"""The small committed test fixture (``dmloco collect --sample --policy reference``)."""
 DART_DATASET: str = f"{NAMESPACE}/aliengo-multigait-dart-v0"
 """The combined dataset collected with executed-action noise (``dmloco collect --action-noise``)."""
 
@@ -333,7 +335,10 @@ def load(name: str):
     from minari.storage import get_dataset_path
 
     path = Path(get_dataset_path(name))
-    rebuild = "dmloco collect" if "sample" not in name else "dmloco collect --sample"
+    rebuild = {
+        SAMPLE_DATASET: "dmloco collect --sample --policy reference",
+        DART_DATASET: "dmloco collect --action-noise 0.1 --episodes-per-gait 150",
+    }.get(name, "dmloco collect")
     if not path.exists():
         raise FileNotFoundError(f"dataset {name!r} not found under {path.parent}; rebuild it with `{rebuild}`")
     try:

@@ -19,11 +19,11 @@ from typing import Any, TypeVar
 import numpy as np
 import torch
 
+from dmloco_algos.datasets import SAMPLE_DATASET
 from dmloco_algos.diffusion.network import UnetConfig
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_algos.diffusion.pretrain import PretrainConfig
 
-SAMPLE_DATASET: str = "dmloco/aliengo-sample-v0"
 SMOKE_UNET = UnetConfig(down_dims=(16, 32, 64), n_groups=2, obs_hidden_dims=(64,), obs_embed_dim=32)
 """A ~0.4 M parameter network (8 channels per GroupNorm group, like the full one) for smoke runs."""
 
