@@ -58,6 +58,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="execute expert action + N(0, SIGMA^2), keep the expert's label in infos (DART); writes only "
         "dmloco/aliengo-multigait-dart-v0",
     )
+    collect.add_argument(
+        "--driver",
+        metavar="POLICY",
+        help="a policy (name or .pt path) that acts while the experts label (DAgger); writes only "
+        "dmloco/aliengo-multigait-dagger-v0",
+    )
     collect.set_defaults(run=run_collect)
 
     run = subparsers.add_parser("run", help="drive the robot from English instructions")
@@ -108,7 +114,7 @@ def run_ship_expert(args: argparse.Namespace) -> int:
 def run_collect(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from dmloco_algos.datasets import DART_DATASET, collect
+    from dmloco_algos.datasets import DAGGER_DATASET, DART_DATASET, collect
     from dmloco_gym.policies import load_policy
 
     gaits = args.gait or list(GAITS)
@@ -119,6 +125,10 @@ def run_collect(args: argparse.Namespace) -> int:
     kwargs = {}
     if args.action_noise:
         kwargs = dict(names={"multigait": DART_DATASET}, per_gait=False, action_noise=args.action_noise)
+    if args.driver:
+        kwargs.update(
+            names={"multigait": DAGGER_DATASET}, per_gait=False, driver=load_policy(args.driver), driver_name=args.driver
+        )
     if args.sample:  # short episodes, no quality filter: a fixture for tests, not training data
         kwargs = dict(names={"multigait": SAMPLE_ID}, steps=100, keep_gait_accuracy=0.0, per_gait=False)
     episodes = 1 if args.sample else args.episodes_per_gait

@@ -15,6 +15,13 @@ was executed, and the expert's label stays in the info: the states then cover th
 of the expert's trajectories that a cloned policy drifts into, each labelled with the expert's
 correction. ``dmloco collect --action-noise SIGMA`` writes :data:`DART_DATASET`.
 
+With a ``driver`` (DAgger, Ross et al. 2011), another policy, typically the cloned diffusion
+policy, chooses the executed actions and the expert only labels the states it visits. These are
+exactly the states the cloned policy reaches on its own, including the drift that precedes its
+falls. A driven episode is therefore kept even when the driver falls, cut at the fall (its last
+step is ``terminated``); the gait filter does not apply. ``dmloco collect --driver POLICY``
+writes :data:`DAGGER_DATASET`.
+
 Datasets live under ``datasets/`` of this repository (``dmloco_gym`` points
 ``MINARI_DATASETS_PATH`` there unless the user set it).
 """
@@ -46,6 +53,10 @@ SAMPLE_DATASET: str = f"{NAMESPACE}/aliengo-sample-v0"
 """The small committed test fixture (``dmloco collect --sample --policy reference``)."""
 DART_DATASET: str = f"{NAMESPACE}/aliengo-multigait-dart-v0"
 """The combined dataset collected with executed-action noise (``dmloco collect --action-noise``)."""
+DAGGER_DATASET: str = f"{NAMESPACE}/aliengo-multigait-dagger-v0"
+"""The combined dataset driven by a cloned policy and labelled by the experts (``dmloco collect --driver``)."""
+DRIVEN_GROUP: int = 110
+"""Seed groups of driven collection: other commands and robots than the DART and expert datasets."""
 
 
 def dataset_id(gait: str) -> str:
@@ -90,29 +101,38 @@ def record_episodes(
     steps: int = EPISODE_STEPS,
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
     action_noise: float = 0.0,
+    driver: BatchPolicy | None = None,
 ) -> tuple[list[Episode], np.ndarray]:
-    """Run ``num_envs`` episodes at once; returns the episodes and which ones pass the filter.
+    """Run ``num_envs`` episodes at once; returns the episodes and which ones to keep.
 
+    :param policy: the expert: its action is every frame's label ``infos["expert_action"]``.
     :param action_noise: std of the Gaussian added to the executed action (DART; 0: none).
+    :param driver: executes its own actions instead of the expert's (DAgger); the episodes are
+        then cut at their first fall and all kept (see the module docstring).
     """
     if not np.isfinite(action_noise) or action_noise < 0:
         raise ValueError(f"action_noise={action_noise} must be a finite number >= 0")
-    env = make_eval_env(env_id, num_envs, policy)
+    needs = _EnvNeeds(policy.privileged_obs, driver.history_length if driver is not None else policy.history_length)
+    env = make_eval_env(env_id, num_envs, needs)
     observation, info = env.reset(seed=seed)
     policy.reset(None)
+    if driver is not None:
+        driver.reset(None)
     noise = np.random.default_rng(seed)
-    frames = {key: [observation[key]] for key in POLICY_KEYS}
+    frames = {key: [_newest(observation[key])] for key in POLICY_KEYS}
     infos = [_info_frame(info)]
     actions, rewards, terms, truncs = [], [], [], []
     alive = np.ones(num_envs, dtype=bool)
     alive_steps = []
     for _ in range(steps):
-        label = policy(observation)
+        label = policy(_expert_view(observation))
         infos[-1]["expert_action"] = np.asarray(label, dtype=np.float32)
-        action = label if action_noise == 0 else np.clip(label + noise.normal(0.0, action_noise, label.shape), -1, 1)
+        action = label if driver is None else np.asarray(driver(_driver_view(observation, driver)))
+        if action_noise:
+            action = np.clip(action + noise.normal(0.0, action_noise, action.shape), -1, 1)
         observation, reward, terminated, truncated, info = env.step(action)
         for key in POLICY_KEYS:
-            frames[key].append(observation[key])
+            frames[key].append(_newest(observation[key]))
         infos.append(_info_frame(info))
         actions.append(action)
         rewards.append(reward)
@@ -120,7 +140,7 @@ def record_episodes(
         truncs.append(truncated)
         alive &= ~terminated
         alive_steps.append(alive.copy())
-    infos[-1]["expert_action"] = np.asarray(policy(observation), dtype=np.float32)
+    infos[-1]["expert_action"] = np.asarray(policy(_expert_view(observation)), dtype=np.float32)
     env.close()
     stacked = {key: np.stack(values, axis=1) for key, values in frames.items()}  # (N, T+1, ...)
     info_arrays = _stack_infos(infos)
@@ -134,23 +154,51 @@ def record_episodes(
         terminated=~alive,
         termination_reason=np.full(num_envs, "", dtype=object),
     )
-    metrics = episode_metrics(records)
-    keep = alive & (metrics["gait_accuracy"] >= keep_gait_accuracy)
+    if driver is None:
+        keep = alive & (episode_metrics(records)["gait_accuracy"] >= keep_gait_accuracy)
+    else:
+        keep = np.ones(num_envs, dtype=bool)
     actions_arr, rewards_arr = np.stack(actions, axis=1), np.stack(rewards, axis=1)
     terms_arr, truncs_arr = np.stack(terms, axis=1), np.stack(truncs, axis=1)
-    episodes = [
-        Episode(
-            seed=seed + i,
-            observations={key: values[i].astype(np.float32) for key, values in stacked.items()},
-            actions=actions_arr[i].astype(np.float32),
-            rewards=rewards_arr[i],
-            terminations=terms_arr[i],
-            truncations=truncs_arr[i] | (np.arange(steps) == steps - 1) & ~terms_arr[i],
-            infos=_index_tree(info_arrays, i),
+    lengths = np.where(alive, steps, np.argmax(terms_arr, axis=1) + 1)  # a fall ends the episode
+    episodes = []
+    for i, length in enumerate(lengths):
+        last = np.arange(length) == length - 1
+        episodes.append(
+            Episode(
+                seed=seed + i,
+                observations={key: values[i, : length + 1].astype(np.float32) for key, values in stacked.items()},
+                actions=actions_arr[i, :length].astype(np.float32),
+                rewards=rewards_arr[i, :length],
+                terminations=terms_arr[i, :length],
+                truncations=(truncs_arr[i, :length] | last) & ~terms_arr[i, :length],
+                infos=_index_tree(info_arrays, i, length + 1),
+            )
         )
-        for i in range(num_envs)
-    ]
     return episodes, keep
+
+
+@dataclass
+class _EnvNeeds:
+    """What the collection env must provide: the expert's privileged key, the driver's history."""
+
+    privileged_obs: bool
+    history_length: int
+
+
+def _newest(frames: np.ndarray) -> np.ndarray:
+    """The newest frame of a history-stacked (N, H, D) key; single frames (N, D) unchanged."""
+    return frames[:, -1] if frames.ndim == 3 else frames
+
+
+def _driver_view(observation: dict[str, np.ndarray], driver: BatchPolicy) -> dict[str, np.ndarray]:
+    """What the driver reads: the privileged key only if it asks for it."""
+    return {key: value for key, value in observation.items() if key != "privileged" or driver.privileged_obs}
+
+
+def _expert_view(observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """What the expert reads: single frames, even where a driver needs a history."""
+    return {key: _newest(value) if key in POLICY_KEYS else value for key, value in observation.items()}
 
 
 def _info_frame(info: dict[str, Any]) -> dict[str, Any]:
@@ -172,8 +220,12 @@ def _stack_infos(frames: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _index_tree(tree: dict[str, Any], i: int) -> dict[str, Any]:
-    return {key: _index_tree(value, i) if isinstance(value, dict) else value[i] for key, value in tree.items()}
+def _index_tree(tree: dict[str, Any], i: int, length: int | None = None) -> dict[str, Any]:
+    """Row ``i`` of every (N, T+1, ...) leaf, its first ``length`` frames."""
+    return {
+        key: _index_tree(value, i, length) if isinstance(value, dict) else value[i, :length]
+        for key, value in tree.items()
+    }
 
 
 def collect_gait(
@@ -187,9 +239,15 @@ def collect_gait(
     steps: int = EPISODE_STEPS,
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
     action_noise: float = 0.0,
+    driver: Any = None,
 ) -> tuple[list[Episode], int]:
-    """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run."""
+    """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run.
+
+    :param driver: the policy that acts while ``policy`` labels (see :func:`record_episodes`).
+    """
     policy = as_batch_policy(policy)
+    driver = as_batch_policy(driver) if driver is not None else None
+    group = (DRIVEN_GROUP if driver is not None else COLLECT_GROUP) + gait_index(gait)
     kept: list[Episode] = []
     run = 0
     while len(kept) < episodes and run < max_attempts * episodes:
@@ -198,10 +256,11 @@ def collect_gait(
             policy,
             f"DMLoco-{gait.capitalize()}-v0",
             n,
-            episode_seed(seed, COLLECT_GROUP + gait_index(gait), run),
+            episode_seed(seed, group, run),
             steps,
             keep_gait_accuracy,
             action_noise,
+            driver,
         )
         kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
         run += n
@@ -259,21 +318,36 @@ def _policy_space(env: gym.Env) -> gym.spaces.Dict:
 
 
 def describe(
-    gaits: Sequence[str], episodes: int, algorithm: str, steps: int = EPISODE_STEPS, action_noise: float = 0.0
+    gaits: Sequence[str],
+    episodes: int,
+    algorithm: str,
+    steps: int = EPISODE_STEPS,
+    action_noise: float = 0.0,
+    driven_by: str = "",
 ) -> str:
-    noise = (
-        f"Executed actions carry Gaussian noise of std {action_noise:g} (DART); infos['expert_action'] holds "
-        "the expert's label for every frame. "
-        if action_noise
-        else "infos['expert_action'] repeats the expert's action for every frame. "
-    )
+    """The dataset's Minari description: what was collected, how, and the filter."""
+    if driven_by:
+        source = (
+            f"{episodes} episodes of up to {steps * 0.02:g} s at 50 Hz driven by {driven_by} and labelled by "
+            f"{algorithm} (DAgger): actions are the driver's, infos['expert_action'] the expert's label for every "
+            "frame; an episode in which the driver fell ends at the fall (terminated), none are filtered out. "
+        )
+    else:
+        noise = (
+            f"Executed actions carry Gaussian noise of std {action_noise:g} (DART); infos['expert_action'] holds "
+            "the expert's label for every frame. "
+            if action_noise
+            else "infos['expert_action'] repeats the expert's action for every frame. "
+        )
+        source = (
+            f"{episodes} complete {steps * 0.02:g} s episodes at 50 Hz collected with {algorithm}. Kept only "
+            f"episodes without a fall whose gait accuracy is >= {KEEP_GAIT_ACCURACY}. {noise}"
+        )
     return (
-        f"Aliengo ({', '.join(gaits)}) expert demonstrations from DMLoco-Gym: {episodes} complete "
-        f"{steps * 0.02:g} s episodes at 50 Hz, "
-        f"commands uniform in vx [-1, 1], vy [-0.6, 0.6] m/s, wz [-0.5, 0.5] rad/s, domain randomization on. "
-        f"Collected with {algorithm}. Kept only episodes without a fall whose gait accuracy is >= {KEEP_GAIT_ACCURACY}. "
-        f"{noise}Observations: policy-facing frames 'state' (42) and 'goal' (7); infos: gait, command, "
-        f"foot_contact, base_lin_vel, base_ang_vel, randomization, expert_action."
+        f"Aliengo ({', '.join(gaits)}) demonstrations from DMLoco-Gym: {source}"
+        "Commands uniform in vx [-1, 1], vy [-0.6, 0.6] m/s, wz [-0.5, 0.5] rad/s, domain randomization on. "
+        "Observations: policy-facing frames 'state' (42) and 'goal' (7); infos: gait, command, "
+        "foot_contact, base_lin_vel, base_ang_vel, randomization, expert_action."
     )
 
 
@@ -288,6 +362,8 @@ def collect(
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
     per_gait: bool = True,
     action_noise: float = 0.0,
+    driver: Any = None,
+    driver_name: str = "",
 ) -> dict[str, Any]:
     """Build the per-gait datasets and the combined one; returns {dataset id: dataset}.
 
@@ -295,8 +371,12 @@ def collect(
     :param names: gait (and ``"multigait"``) -> dataset id, default :func:`dataset_id`.
     :param per_gait: also write one dataset per gait (else only the combined one).
     :param action_noise: DART noise on the executed actions (see the module docstring).
+    :param driver: one policy that acts in every gait while the experts label (DAgger).
+    :param driver_name: how the description names the driver.
     """
     names = names or {gait: dataset_id(gait) for gait in list(policies) + ["multigait"]}
+    if driver is not None and not driver_name:
+        driver_name = type(driver).__name__
     out, everything = {}, []
     for gait, policy in policies.items():
         kept, _ = collect_gait(
@@ -308,6 +388,7 @@ def collect(
             steps=steps,
             keep_gait_accuracy=keep_gait_accuracy,
             action_noise=action_noise,
+            driver=driver,
         )
         everything.extend(kept)
         if not per_gait:
@@ -317,14 +398,14 @@ def collect(
             kept,
             f"DMLoco-{gait.capitalize()}-v0",
             algorithm,
-            describe([gait], len(kept), algorithm, steps, action_noise),
+            describe([gait], len(kept), algorithm, steps, action_noise, driver_name),
         )
     out[names["multigait"]] = write_dataset(
         names["multigait"],
         everything,
         "DMLoco-MultiGait-v0",
         algorithm,
-        describe(list(policies), len(everything), algorithm, steps, action_noise),
+        describe(list(policies), len(everything), algorithm, steps, action_noise, driver_name),
     )
     return out
 
@@ -338,6 +419,7 @@ def load(name: str):
     rebuild = {
         SAMPLE_DATASET: "dmloco collect --sample --policy reference",
         DART_DATASET: "dmloco collect --action-noise 0.1 --episodes-per-gait 150",
+        DAGGER_DATASET: "dmloco collect --driver dmloco-pretrained --episodes-per-gait 100",
     }.get(name, "dmloco collect")
     if not path.exists():
         raise FileNotFoundError(f"dataset {name!r} not found under {path.parent}; rebuild it with `{rebuild}`")

@@ -5,7 +5,9 @@
 
 Writes ``examples/results/expert_<gait>.json``, ``examples/results/expert_<gait>_gait.png`` (3 s at
 0.5 m/s forward) and ``examples/results/experts.md`` (the table next to the issue's bars), and
-records each evaluation in ``dmloco_algos/assets/experts/manifest.json``.
+records each evaluation in ``dmloco_algos/assets/experts/manifest.json``. With ``--seed N`` other
+than 0 the JSON and table are ``expert_<gait>_seedN.json`` and ``experts_seedN.md``, and the
+manifest keeps its seed-0 evaluation.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ def main() -> None:
     args = Args(**vars(parser.parse_args()))
     torch.set_num_threads(1)
     out = Path(args.out)
+    suffix = f"_seed{args.seed}" if args.seed else ""
     rows = [
         "| gait | success % (bar) | tracking MSE m²/s² (bar) | yaw MSE | gait accuracy (bar 0.90) | steps | wall time |",
         "|---|---|---|---|---|---|---|",
@@ -83,9 +86,10 @@ def main() -> None:
         policy = experts.load_expert(gait)
         result = evaluate_velocity(policy, gaits=[gait], episodes=args.episodes, seed=args.seed)
         result.update(policy=f"expert-{gait}", episodes=args.episodes, args=asdict(args))
-        (out / f"expert_{gait}.json").write_text(json.dumps(result, indent=2) + "\n")
-        gait_diagram(policy, gait, out / f"expert_{gait}_gait.png")
-        _record(gait, result)
+        (out / f"expert_{gait}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
+        if not args.seed:
+            gait_diagram(policy, gait, out / f"expert_{gait}_gait.png")
+            _record(gait, result)
         m, entry = result["per_gait"][gait], experts._manifest_entry(gait)
         success_bar, mse_bar = BARS[gait]
         rows.append(
@@ -93,7 +97,7 @@ def main() -> None:
             f"{m['yaw_mse']:.3f} | {m['gait_accuracy']:.3f} | {entry['timesteps'] / 1e6:.1f} M | {entry['wall_time_s'] / 60:.0f} min |"
         )
         print(rows[-1], flush=True)
-    (out / "experts.md").write_text(
+    (out / f"experts{suffix}.md").write_text(
         f"Gait experts, velocity protocol, {args.episodes} episodes per gait, randomization on, seed {args.seed}\n"
         f"(`python examples/evaluate_experts.py`):\n\n" + "\n".join(rows) + "\n"
     )

@@ -78,6 +78,40 @@ def test_dart_collection_executes_noisy_actions_and_keeps_the_expert_label(tmp_p
     np.testing.assert_allclose(episodes[0].action, noisy[0].infos["expert_action"][:-1], atol=1e-6)
 
 
+class _CollapsingDriver:
+    """A history policy that makes the robot fall within a few steps (and checks what it is shown)."""
+
+    privileged_obs = False
+    history_length = 5
+
+    def __call__(self, observation):
+        assert observation["state"].shape[1:] == (5, 42) and "privileged" not in observation
+        return np.ones((len(observation["state"]), 12), dtype=np.float32)
+
+    def reset(self, mask=None):
+        pass
+
+
+def test_driven_collection_executes_the_driver_labels_with_the_expert_and_cuts_at_the_fall(tmp_path, monkeypatch):
+    from dmloco_algos.diffusion.data import load_episodes
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    expert = ReferenceController()
+    driven, keep = datasets.record_episodes(expert, "DMLoco-Trot-v0", 2, seed=0, steps=60, driver=_CollapsingDriver())
+    assert keep.all()  # falls are what DAgger needs: nothing is filtered out
+    for episode in driven:
+        steps = len(episode.actions)
+        assert 1 < steps < 60 and episode.terminations[-1] and not episode.terminations[:-1].any()
+        assert not episode.truncations.any()
+        assert episode.observations["state"].shape == (steps + 1, 42)  # single frames, not the driver's history
+        assert episode.infos["expert_action"].shape == (steps + 1, 12)
+        np.testing.assert_array_equal(episode.actions, 1.0)
+        assert not np.allclose(episode.infos["expert_action"][:-1], episode.actions)
+    datasets.write_dataset("dmloco/t-dagger-v0", driven, "DMLoco-Trot-v0", "test", "test")
+    loaded = load_episodes("dmloco/t-dagger-v0")
+    np.testing.assert_allclose(loaded[0].action, driven[0].infos["expert_action"][:-1], atol=1e-6)
+
+
 def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="dmloco collect"):

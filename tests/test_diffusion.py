@@ -4,6 +4,7 @@ Tiny networks and budgets throughout (the whole file runs in well under a minute
 """
 
 import argparse
+import dataclasses
 import json
 import math
 
@@ -358,6 +359,26 @@ def test_resume_after_a_kill_repeats_the_uninterrupted_run(tmp_path):
     assert a["lr_scheduler"]["last_epoch"] == b["lr_scheduler"]["last_epoch"] == 12
     with pytest.raises(FileNotFoundError, match="without --resume"):
         pretrain(config, tmp_path / "nothing", resume=True, progress=False)
+
+
+def test_init_from_starts_at_the_checkpoint_and_refuses_another_layout(tiny_run, tmp_path):
+    source = DiffusionPolicy.load(tiny_run / "policy.pt")
+    # learning rate 0: the finetuned network is the one it started from, normalizer included
+    config = tiny_pretrain_config(
+        steps=2, learning_rate=0.0, init_from=str(tiny_run / "checkpoint.pt"), dataset=f"{SAMPLE},{SAMPLE}"
+    )
+    path = pretrain(config, tmp_path / "finetune", progress=False)
+    finetuned = DiffusionPolicy.load(path)
+    for key, value in source.network.state_dict().items():
+        torch.testing.assert_close(finetuned.network.state_dict()[key], value)
+    for key, value in source.normalizer.state_dict().items():
+        assert torch.equal(finetuned.normalizer.state_dict()[key], value), key
+    assert read_summary(tmp_path / "finetune")["train_episodes"] > read_summary(tiny_run)["train_episodes"]  # pooled
+    with pytest.raises(ValueError, match="state_horizon=4 but the data gives 5"):
+        pretrain(tiny_pretrain_config(state_horizon=5, init_from=str(path)), tmp_path / "other", progress=False)
+    with pytest.raises(ValueError, match="unet kernel_size"):
+        other_network = dataclasses.replace(TINY, kernel_size=3)
+        pretrain(tiny_pretrain_config(init_from=str(path), unet=other_network), tmp_path / "other", progress=False)
 
 
 def test_cli_pretrains_and_ships(tmp_path):

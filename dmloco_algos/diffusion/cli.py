@@ -17,7 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     defaults = PretrainConfig()
     parser = subparsers.add_parser("pretrain", help="pretrain the diffusion policy on an expert dataset")
-    parser.add_argument("--dataset", default=defaults.dataset, help="Minari dataset id")
+    parser.add_argument("--dataset", default=defaults.dataset, help="Minari dataset id (several: comma-separated)")
     parser.add_argument("--run-dir", type=Path, default=DEFAULT_RUN_DIR, help="checkpoints, summary, TensorBoard logs")
     parser.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     parser.add_argument("--steps", type=int, default=defaults.steps, help="optimizer steps in total")
@@ -25,6 +25,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
     parser.add_argument("--state-horizon", type=int, default=defaults.state_horizon, help="frames of history (To)")
     parser.add_argument("--action-horizon", type=int, default=defaults.action_horizon, help="actions per sample (Ta)")
+    parser.add_argument("--warmup-steps", type=int, default=defaults.warmup_steps, help="linear LR warm-up")
+    parser.add_argument(
+        "--init-from",
+        default=defaults.init_from,
+        metavar="CHECKPOINT",
+        help="start from this policy's weights and normalizer (finetune, e.g. after a DAgger round)",
+    )
     parser.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every)
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument(
@@ -51,6 +58,8 @@ def run_pretrain(args: argparse.Namespace) -> int:
         action_horizon=args.action_horizon,
         checkpoint_every=args.checkpoint_every,
         seed=args.seed,
+        warmup_steps=args.warmup_steps,
+        init_from=args.init_from,
     )
     policy_path = pretrain(config, args.run_dir, resume=args.resume, progress=not args.no_progress)
     summary = read_summary(args.run_dir)

@@ -62,7 +62,8 @@ class UnetConfig:
 class PretrainConfig:
     """Hyperparameters of one pretraining run (the paper's: batch 512, lr 3e-4, 100 diffusion steps, To = 30).
 
-    :param dataset: Minari dataset id (``dmloco collect`` builds it).
+    :param dataset: Minari dataset id (``dmloco collect`` builds it), or several joined by commas,
+        whose episodes are pooled (a DAgger round aggregates its data with the earlier rounds').
     :param state_horizon: To, frames of history the policy reads (paper: 30; ablation 1 .. 50).
     :param action_horizon: Ta, actions per sample (paper: 1; ablation up to 16).
     :param batch_size: windows per optimizer step.
@@ -82,6 +83,9 @@ class PretrainConfig:
     :param unet: network sizes (:class:`UnetConfig`; the default is the authors' ~5 M parameters).
     :param seed: seeds the split, the initial weights and every draw of the loop.
     :param num_threads: torch CPU threads (1: the machine is shared, and runs repeat exactly).
+    :param init_from: a policy or pretraining-run checkpoint whose weights and normalizer start
+        the run instead of a fresh network (finetuning on new data, e.g. after a DAgger round);
+        its layout and network sizes must match this config. Empty: a fresh network.
     """
 
     dataset: str = PRETRAINED_DATASET
@@ -104,6 +108,12 @@ class PretrainConfig:
     unet: UnetConfig = field(default_factory=UnetConfig)
     seed: int = 0
     num_threads: int = 1
+    init_from: str = ""
+
+    @property
+    def dataset_ids(self) -> list[str]:
+        """The Minari ids named by :attr:`dataset`."""
+        return [name.strip() for name in self.dataset.split(",") if name.strip()]
 
     def __post_init__(self) -> None:
         if isinstance(self.unet, dict):

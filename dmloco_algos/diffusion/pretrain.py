@@ -27,7 +27,7 @@ import json
 import math
 import resource
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,7 @@ from dmloco_algos.diffusion.checkpoint import (
     RUN_KIND,
     ObservationLayout,
     atomic_torch_save,
+    check_layout,
     read_checkpoint,
     read_policy_payload,
 )
@@ -193,7 +194,7 @@ def validation_loss(policy: DiffusionPolicy, windows: HistoryWindows, config: Pr
 
 
 def _windows(config: PretrainConfig) -> tuple[HistoryWindows, HistoryWindows | None]:
-    episodes = load_episodes(config.dataset)
+    episodes = [episode for name in config.dataset_ids for episode in load_episodes(name)]
     train_ids, val_ids = split_episodes(len(episodes), config.val_fraction, config.seed)
     train = HistoryWindows([episodes[i] for i in train_ids], config.state_horizon, config.action_horizon)
     val = (
@@ -203,14 +204,18 @@ def _windows(config: PretrainConfig) -> tuple[HistoryWindows, HistoryWindows | N
 
 
 def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
-    """A fresh run: seeded initial weights, the normalizer fitted on the training episodes."""
+    """A fresh run: seeded initial weights and the normalizer fitted on the training episodes
+    (or both from ``config.init_from``)."""
     torch.manual_seed(config.seed)
     goal_dim = train_set.frames.shape[1] - train_set.state_dim
     layout = ObservationLayout(
         train_set.state_dim, goal_dim, config.state_horizon, config.action_horizon, train_set.actions.shape[1]
     )
-    policy = DiffusionPolicy.build(layout, config.unet, config.num_train_timesteps)
-    policy.normalizer.fit(*train_set.real_frames(), train_set.actions)
+    if config.init_from:
+        policy = _initial_policy(config, layout)
+    else:
+        policy = DiffusionPolicy.build(layout, config.unet, config.num_train_timesteps)
+        policy.normalizer.fit(*train_set.real_frames(), train_set.actions)
     ema = EMA(policy.network, config.ema_power, config.ema_max_decay)
     optimizer = torch.optim.AdamW(
         policy.network.parameters(), lr=config.learning_rate, betas=config.adam_betas, weight_decay=config.weight_decay
@@ -231,6 +236,21 @@ def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
         lr_scheduler=cosine_with_warmup(optimizer, config.warmup_steps, config.steps),
         generator=torch.Generator().manual_seed(config.seed),
     )
+
+
+def _initial_policy(config: PretrainConfig, layout: ObservationLayout) -> DiffusionPolicy:
+    """The policy of ``config.init_from``, refused if it was made for another layout or network."""
+    payload = read_policy_payload(config.init_from)
+    check_layout(ObservationLayout.from_dict(payload["layout"]), asdict(layout), f"init_from {config.init_from}", "the data gives")
+    for name, want in config.unet.to_dict().items():
+        if payload["network"].get(name) != want:
+            raise ValueError(f"init_from {config.init_from} has unet {name}={payload['network'].get(name)!r}, not {want!r}")
+    if payload["scheduler"].get("num_train_timesteps") != config.num_train_timesteps:
+        raise ValueError(
+            f"init_from {config.init_from} has num_train_timesteps={payload['scheduler'].get('num_train_timesteps')}, "
+            f"not {config.num_train_timesteps}"
+        )
+    return DiffusionPolicy.from_payload(payload).train()
 
 
 def _restore(config: PretrainConfig, run_dir: Path, train_set: HistoryWindows) -> _Run:
