@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -292,8 +293,7 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
     run_dir = Path(run_dir)
     state = json.loads((run_dir / "state.json").read_text())
     target = ASSETS / f"{gait}.zip"
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes((run_dir / "checkpoint.zip").read_bytes())
+    atomic_write(target, lambda tmp: shutil.copyfile(run_dir / "checkpoint.zip", tmp))
     manifest = json.loads(MANIFEST.read_text()) if MANIFEST.exists() else {}
     manifest[gait] = {
         "file": target.name,
