@@ -64,6 +64,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="a policy (name or .pt path) that acts while the experts label (DAgger); writes only "
         "dmloco/aliengo-multigait-dagger-v0",
     )
+    collect.add_argument(
+        "--dataset-id",
+        metavar="ID",
+        help="write the combined dataset under this id instead (e.g. a second DART set at another noise level)",
+    )
     collect.set_defaults(run=run_collect)
 
     run = subparsers.add_parser("run", help="drive the robot from English instructions")
@@ -131,6 +136,11 @@ def run_collect(args: argparse.Namespace) -> int:
         )
     if args.sample:  # short episodes, no quality filter: a fixture for tests, not training data
         kwargs = dict(names={"multigait": SAMPLE_ID}, steps=100, keep_gait_accuracy=0.0, per_gait=False)
+    if args.dataset_id:
+        from minari.dataset.minari_dataset import parse_dataset_id
+
+        parse_dataset_id(args.dataset_id)  # a malformed id fails now, not after the collection
+        kwargs.update(names={"multigait": args.dataset_id}, per_gait=False)
     episodes = 1 if args.sample else args.episodes_per_gait
     with tqdm(desc="collect", unit="episode") as bar:
         datasets = collect(policies, episodes, args.seed, algorithm, progress=bar.update, **kwargs)
