@@ -10,9 +10,10 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 PRETRAINED_DATASET: str = "dmloco/aliengo-multigait-dart-v0"
-"""The expert dataset the shipped policy is pretrained on (``dmloco collect --action-noise 0.1
+"""The default pretraining dataset, DART with sigma 0.1 (``dmloco collect --action-noise 0.1
 --episodes-per-gait 150`` builds it; cloning the clean ``dmloco/aliengo-multigait-expert-v0``
-reached 45 % success, see the README)."""
+reached 45 % success). The shipped policy was trained on it, then finetuned with a sigma 0.2 set
+pooled in (``--init-from``; the README lists both commands)."""
 
 
 @dataclass(frozen=True)
