@@ -14,8 +14,10 @@ policy looks at the state again (as in the paper's ablation), so a chunk acts on
 Ta - 1 steps old.
 
 Runs go to ``--run-root/To<h>_Ta<a>`` and are resumed when they exist (``--steps`` must then
-match). Writes ``OUT.md``, ``OUT.json`` and ``OUT.png`` (success rate and tracking MSE against
-each horizon); a ``--smoke`` run writes under ``runs/smoke/`` and is not a result.
+match); each finished setting's evaluation is cached in its run directory (``evaluation.json``)
+and reused when the protocol is the same. Writes ``OUT.md``, ``OUT.json`` and ``OUT.png``
+(success rate and tracking MSE against each horizon); a ``--smoke`` run writes under
+``runs/smoke/`` and is not a result.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from dmloco_algos.diffusion.config import PRETRAINED_DATASET
 from dmloco_algos.diffusion.experiments import machine, parse_args, smoke_config, success_and_tracking
 from dmloco_algos.diffusion.pretrain import pretrain
 from dmloco_gym.evaluation import evaluate_velocity
+from dmloco_gym.io import atomic_write_json
 
 
 @dataclass
@@ -76,13 +79,12 @@ def main() -> None:
     for state_horizon, action_horizon in settings:
         config = pretrain_config(args, state_horizon, action_horizon)
         run_dir = run_root / f"To{state_horizon}_Ta{action_horizon}"
-        policy_path = pretrain(config, run_dir, resume=(run_dir / "checkpoint.pt").exists(), progress=False)
-        policy = DiffusionBatchPolicy(DiffusionPolicy.load(policy_path), deterministic=True)
-        success, tracking = success_and_tracking(
-            evaluate_velocity(policy, gaits=gaits, episodes=episodes, seed=args.seed)
+        protocol = {"gaits": list(gaits), "episodes_per_gait": episodes, "seed": args.seed, "steps": config.steps}
+        results[(state_horizon, action_horizon)] = cached_result(run_dir, protocol) or evaluate_setting(
+            config, run_dir, protocol
         )
-        results[(state_horizon, action_horizon)] = {"success_pct": success, "tracking_mse": tracking}
-        print(f"To={state_horizon} Ta={action_horizon}: success {success:.1f} %, tracking {tracking:.3f}")
+        r = results[(state_horizon, action_horizon)]
+        print(f"To={state_horizon} Ta={action_horizon}: success {r['success_pct']:.1f} %, tracking {r['tracking_mse']:.3f}")
 
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {
@@ -101,6 +103,31 @@ def main() -> None:
     out.with_suffix(".md").write_text(markdown(results, state_sweep, action_sweep, meta))
     plot(results, state_sweep, action_sweep, out.with_suffix(".png"))
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.png')}")
+
+
+def evaluate_setting(config: PretrainConfig, run_dir: Path, protocol: dict) -> dict[str, float]:
+    """Pretrain (or resume) one setting, evaluate it, and cache the result next to its run."""
+    policy_path = pretrain(config, run_dir, resume=(run_dir / "checkpoint.pt").exists(), progress=False)
+    policy = DiffusionBatchPolicy(DiffusionPolicy.load(policy_path), deterministic=True)
+    success, tracking = success_and_tracking(
+        evaluate_velocity(
+            policy, gaits=protocol["gaits"], episodes=protocol["episodes_per_gait"], seed=protocol["seed"]
+        )
+    )
+    result = {"success_pct": success, "tracking_mse": tracking}
+    atomic_write_json(run_dir / "evaluation.json", {"protocol": protocol, **result})
+    return result
+
+
+def cached_result(run_dir: Path, protocol: dict) -> dict[str, float] | None:
+    """The cached evaluation of a finished run under the same protocol (None: evaluate again)."""
+    path = run_dir / "evaluation.json"
+    if not (run_dir / "policy.pt").exists() or not path.exists():
+        return None
+    saved = json.loads(path.read_text())
+    if saved.get("protocol") != protocol:
+        return None
+    return {"success_pct": saved["success_pct"], "tracking_mse": saved["tracking_mse"]}
 
 
 def pretrain_config(args: Args, state_horizon: int, action_horizon: int) -> PretrainConfig:
