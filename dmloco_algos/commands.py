@@ -65,6 +65,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "dmloco/aliengo-multigait-dagger-v0",
     )
     collect.add_argument(
+        "--no-align-phase",
+        action="store_true",
+        help="with --driver: label on the env's gait clock instead of the driver's phase (the labels then "
+        "disagree with the driver; see the README's DAgger section)",
+    )
+    collect.add_argument(
         "--dataset-id",
         metavar="ID",
         help="write the combined dataset under this id instead (e.g. a second DART set at another noise level)",
@@ -132,8 +138,14 @@ def run_collect(args: argparse.Namespace) -> int:
         kwargs = dict(names={"multigait": DART_DATASET}, per_gait=False, action_noise=args.action_noise)
     if args.driver:
         kwargs.update(
-            names={"multigait": DAGGER_DATASET}, per_gait=False, driver=load_policy(args.driver), driver_name=args.driver
+            names={"multigait": DAGGER_DATASET},
+            per_gait=False,
+            driver=load_policy(args.driver),
+            driver_name=args.driver,
+            align_phase=not args.no_align_phase,
         )
+        if not args.no_align_phase:
+            algorithm += ", re-phased to the driver's gait phase"
     if args.sample:  # short episodes, no quality filter: a fixture for tests, not training data
         kwargs = dict(names={"multigait": SAMPLE_ID}, steps=100, keep_gait_accuracy=0.0, per_gait=False)
     if args.dataset_id:

@@ -42,6 +42,8 @@ from dmloco_gym.gaits import gait_index
 from dmloco_gym.policies import BatchPolicy, as_batch_policy
 from dmloco_gym.registration import EPISODE_STEPS
 
+from dmloco_algos.phase_alignment import PhaseAlignedExpert
+
 NAMESPACE = "dmloco"
 KEEP_GAIT_ACCURACY: float = 0.9
 """Episodes whose gait accuracy is below this are dropped."""
@@ -102,6 +104,7 @@ def record_episodes(
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
     action_noise: float = 0.0,
     driver: BatchPolicy | None = None,
+    align_phase: bool = True,
 ) -> tuple[list[Episode], np.ndarray]:
     """Run ``num_envs`` episodes at once; returns the episodes and which ones to keep.
 
@@ -109,6 +112,8 @@ def record_episodes(
     :param action_noise: std of the Gaussian added to the executed action (DART; 0: none).
     :param driver: executes its own actions instead of the expert's (DAgger); the episodes are
         then cut at their first fall and all kept (see the module docstring).
+    :param align_phase: with a driver, label at the gait phase the driver steps in
+        (:class:`~dmloco_algos.phase_alignment.PhaseAlignedExpert`) instead of the env's clock.
     """
     if not np.isfinite(action_noise) or action_noise < 0:
         raise ValueError(f"action_noise={action_noise} must be a finite number >= 0")
@@ -124,10 +129,17 @@ def record_episodes(
     actions, rewards, terms, truncs = [], [], [], []
     alive = np.ones(num_envs, dtype=bool)
     alive_steps = []
+    labeller = PhaseAlignedExpert(policy) if driver is not None and align_phase else None
+    if labeller is not None:
+        labeller.reset(None)
     for _ in range(steps):
-        label = policy(_expert_view(observation))
+        view = _expert_view(observation)
+        if driver is None:
+            action = label = policy(view)
+        else:
+            action = np.asarray(driver(_driver_view(observation, driver)))
+            label = policy(view) if labeller is None else labeller.label(view, action)
         infos[-1]["expert_action"] = np.asarray(label, dtype=np.float32)
-        action = label if driver is None else np.asarray(driver(_driver_view(observation, driver)))
         if action_noise:
             action = np.clip(action + noise.normal(0.0, action_noise, action.shape), -1, 1)
         observation, reward, terminated, truncated, info = env.step(action)
@@ -140,7 +152,8 @@ def record_episodes(
         truncs.append(truncated)
         alive &= ~terminated
         alive_steps.append(alive.copy())
-    infos[-1]["expert_action"] = np.asarray(policy(_expert_view(observation)), dtype=np.float32)
+    final = policy(_expert_view(observation)) if labeller is None else labeller.label(_expert_view(observation), None)
+    infos[-1]["expert_action"] = np.asarray(final, dtype=np.float32)
     env.close()
     stacked = {key: np.stack(values, axis=1) for key, values in frames.items()}  # (N, T+1, ...)
     info_arrays = _stack_infos(infos)
@@ -240,10 +253,12 @@ def collect_gait(
     keep_gait_accuracy: float = KEEP_GAIT_ACCURACY,
     action_noise: float = 0.0,
     driver: Any = None,
+    align_phase: bool = True,
 ) -> tuple[list[Episode], int]:
     """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run.
 
     :param driver: the policy that acts while ``policy`` labels (see :func:`record_episodes`).
+    :param align_phase: with a driver, label at the driver's gait phase (see :func:`record_episodes`).
     """
     policy = as_batch_policy(policy)
     driver = as_batch_policy(driver) if driver is not None else None
@@ -261,6 +276,7 @@ def collect_gait(
             keep_gait_accuracy,
             action_noise,
             driver,
+            align_phase,
         )
         kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
         run += n
@@ -364,6 +380,7 @@ def collect(
     action_noise: float = 0.0,
     driver: Any = None,
     driver_name: str = "",
+    align_phase: bool = True,
 ) -> dict[str, Any]:
     """Build the per-gait datasets and the combined one; returns {dataset id: dataset}.
 
@@ -373,6 +390,7 @@ def collect(
     :param action_noise: DART noise on the executed actions (see the module docstring).
     :param driver: one policy that acts in every gait while the experts label (DAgger).
     :param driver_name: how the description names the driver.
+    :param align_phase: with a driver, the experts label at the driver's gait phase.
     """
     names = names or {gait: dataset_id(gait) for gait in list(policies) + ["multigait"]}
     if driver is not None and not driver_name:
@@ -389,6 +407,7 @@ def collect(
             keep_gait_accuracy=keep_gait_accuracy,
             action_noise=action_noise,
             driver=driver,
+            align_phase=align_phase,
         )
         everything.extend(kept)
         if not per_gait:

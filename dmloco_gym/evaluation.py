@@ -251,6 +251,7 @@ def evaluate_velocity(
         metrics = episode_metrics(records)
         per_gait[gait] = summarize([metrics])
         per_gait[gait]["falls"] = _fall_counts(records)
+        per_gait[gait]["fall_times_s"] = fall_times(records).tolist()
         pooled.append(metrics)
     return {"task": "velocity", "seed": seed, "randomize": randomize, "per_gait": per_gait, "total": summarize(pooled)}
 
@@ -339,6 +340,12 @@ def evaluate_language(
         )
         pooled.append(metrics)
     return {"task": "language", "seed": seed, "randomize": randomize, "per_gait": per_gait, "total": summarize(pooled)}
+
+
+def fall_times(records: Rollouts) -> np.ndarray:
+    """Seconds into the episode at which each fallen robot fell (one entry per fall, episode order)."""
+    steps_upright = records.alive.sum(axis=0)
+    return (steps_upright[records.terminated] + 1) * CONTROL_DT
 
 
 def _fall_counts(records: Rollouts) -> dict[str, int]:

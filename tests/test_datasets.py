@@ -2,11 +2,15 @@
 
 import json
 
+import gymnasium as gym
 import minari
 import numpy as np
 import pytest
 
 from dmloco_algos import datasets
+from dmloco_algos.phase_alignment import PhaseAlignedExpert
+from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
+from dmloco_gym.gaits import desired_contact
 from dmloco_algos.commands import SAMPLE_ID
 from dmloco_gym.reference import ReferenceController
 
@@ -110,6 +114,48 @@ def test_driven_collection_executes_the_driver_labels_with_the_expert_and_cuts_a
     datasets.write_dataset("dmloco/t-dagger-v0", driven, "DMLoco-Trot-v0", "test", "test")
     loaded = load_episodes("dmloco/t-dagger-v0")
     np.testing.assert_allclose(loaded[0].action, driven[0].infos["expert_action"][:-1], atol=1e-6)
+
+
+class _ShiftedClockDriver:
+    """The reference controller stepping to the env's gait clock shifted by ``shift`` cycles."""
+
+    privileged_obs = True
+    history_length = 0
+
+    def __init__(self, shift):
+        self.shift, self.controller = shift, ReferenceController()
+
+    def __call__(self, observation):
+        privileged = observation["privileged"].copy()
+        sin, cos = privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]]
+        foot_phase = np.mod(np.arctan2(sin, cos) / (2 * np.pi) + self.shift, 1.0)
+        privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]] = np.sin(2 * np.pi * foot_phase), np.cos(
+            2 * np.pi * foot_phase
+        )
+        privileged[:, P["desired_contact"]] = desired_contact(foot_phase)
+        return self.controller({**observation, "privileged": privileged})
+
+    def reset(self, mask=None):
+        pass
+
+
+def test_phase_aligned_labels_follow_a_driver_that_steps_to_another_clock():
+    env = gym.make_vec("DMLoco-Trot-v0", num_envs=4, vectorization_mode="vector_entry_point", privileged_obs=True)
+    observation, info = env.reset(seed=0)
+    driver, expert = _ShiftedClockDriver(0.2), ReferenceController()
+    labeller = PhaseAlignedExpert(expert)
+    labeller.reset()
+    aligned, on_env_clock = [], []
+    for step in range(40):
+        action = driver(observation)
+        label = labeller.label(observation, action)
+        if step >= 20:  # the estimate moves at most 0.03 cycles per step: 0.2 takes 7 steps
+            aligned.append(np.mean((label - action) ** 2))
+            on_env_clock.append(np.mean((expert(observation) - action) ** 2))
+        observation, _, _, _, info = env.step(action)
+    assert np.mean(aligned) < 0.05 * np.mean(on_env_clock)
+    lead = np.mod(labeller.phase - info["gait_phase"][:, 0] + 0.5, 1.0) - 0.5  # estimate minus env clock
+    np.testing.assert_allclose(lead, 0.2 - 0.06, atol=0.02)  # labelled at the frame before the last step
 
 
 def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatch):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dmloco_gym.cli import main
-from dmloco_gym.evaluation import Rollouts, episode_metrics, evaluate_transition, evaluate_velocity
+from dmloco_gym.evaluation import Rollouts, episode_metrics, evaluate_transition, evaluate_velocity, fall_times
 from dmloco_gym.metrics import contact_schedule
 from dmloco_gym.policies import as_batch_policy, load_policy
 from dmloco_gym.robots.kinematics import leg_fk, leg_ik
@@ -43,6 +43,12 @@ def test_episode_metrics_success_rules():
     assert not fell["success"][0]
     wrong_gait = episode_metrics(_records(contact_schedule("pace", 500)))
     assert not wrong_gait["success"][0] and wrong_gait["gait_accuracy"][0] == 0.0
+
+
+def test_fall_times_count_the_steps_before_the_fall():
+    trot = contact_schedule("trot", 500)
+    assert fall_times(_records(trot, fall_at=24)).tolist() == pytest.approx([0.5])  # fell on the 25th step
+    assert fall_times(_records(trot)).size == 0
 
 
 def test_velocity_protocol_shape_and_reproducibility():

@@ -60,7 +60,8 @@ class AliengoEnv(gym.Env):
 
     ## Starting State
     Base 0.43 m above the ground, upright, joints at the default pose plus U(-0.05, 0.05) rad,
-    base velocity U(-0.1, 0.1) m/s, gait clock phase U(0, 1).
+    base velocity U(-0.1, 0.1) m/s, gait clock phase 0 (``initial_phase``; ``None`` draws it
+    U(0, 1)).
 
     ## Episode End
     ``terminated`` on a fall (trunk, hip or thigh touches the ground, tilt over 1 rad, base below

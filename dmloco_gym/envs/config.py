@@ -37,6 +37,8 @@ class AliengoConfig:
     :param action_scale: radians of joint target per unit of action (1.0).
     :param hip_scale: extra factor on the hip abduction joints' scale (0.5).
     :param privileged_obs: add the ``privileged`` key (base velocity, contacts, gait clock).
+    :param initial_phase: gait clock phase at reset, in [0, 1) (0: every episode starts its
+        gait cycle the same way, as in Walk-These-Ways); ``None`` draws it U(0, 1).
     """
 
     task: str | Task = "velocity"
@@ -53,6 +55,7 @@ class AliengoConfig:
     action_scale: float = 1.0
     hip_scale: float = 0.5
     privileged_obs: bool = False
+    initial_phase: float | None = 0.0
     _task: Task = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -102,4 +105,5 @@ class AliengoConfig:
             action=ActionConfig(self.action_scale, self.hip_scale),
             privileged_obs=self.privileged_obs,
             num_threads=num_threads,
+            initial_phase=self.initial_phase,
         )

@@ -283,6 +283,7 @@ class AliengoBatch:
     :param action: action-to-target mapping.
     :param privileged_obs: add the ``privileged`` key to observations.
     :param num_threads: rollout threads; 0 steps on the calling thread.
+    :param initial_phase: gait clock phase at reset, in [0, 1); ``None`` draws it U(0, 1).
     """
 
     def __init__(
@@ -297,9 +298,13 @@ class AliengoBatch:
         action: ActionConfig = ActionConfig(),
         privileged_obs: bool = False,
         num_threads: int = 0,
+        initial_phase: float | None = 0.0,
     ) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs={num_envs} must be at least 1")
+        if initial_phase is not None and not (np.isfinite(initial_phase) and 0.0 <= initial_phase < 1.0):
+            raise ValueError(f"initial_phase={initial_phase} must be in [0, 1) or None (random)")
+        self.initial_phase = initial_phase
         for name, gain in (("kp", kp), ("kd", kd)):
             if not (np.isfinite(gain) and gain >= 0):
                 raise ValueError(f"{name}={gain} must be a finite, non-negative gain")
@@ -416,7 +421,8 @@ class AliengoBatch:
         qvel = np.zeros(self.nominal_model.nv)
         qvel[:3] = rng.uniform(-0.1, 0.1, size=3)
         self.state[i] = np.concatenate([[0.0], qpos, qvel])
-        self.phase[i] = rng.uniform()
+        drawn_phase = rng.uniform()  # drawn either way, so a seed gives the same episode otherwise
+        self.phase[i] = drawn_phase if self.initial_phase is None else self.initial_phase
         self.step_count[i] = 0
         self.action[i] = 0.0
         self._targets[i] = aliengo.DEFAULT_POSE
