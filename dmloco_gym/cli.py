@@ -146,9 +146,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def one_torch_thread() -> None:
+    """Policies share the CPU with the simulator: PyTorch gets one thread (if it is installed).
+
+    With a thread per core, two ``dmloco`` jobs on a 2-core machine oversubscribe it and run tens of
+    times slower. ``dmloco pretrain`` then sets its configured count (``PretrainConfig.num_threads``).
+    """
+    try:
+        import torch
+    except ImportError:
+        return
+    torch.set_num_threads(1)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dmloco`` console script."""
     args = build_parser().parse_args(argv)
+    one_torch_thread()
     try:
         return int(args.run(args) or 0)
     except (ValueError, FileNotFoundError) as error:

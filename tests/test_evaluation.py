@@ -75,11 +75,20 @@ def test_plain_callable_and_unknown_policy():
         load_policy("nope")
 
 
-def test_cli_evaluate_writes_json(tmp_path, capsys):
+def test_cli_evaluate_writes_json_on_one_torch_thread(tmp_path, capsys):
+    torch = pytest.importorskip("torch")
+    threads = torch.get_num_threads()
     out = tmp_path / "eval.json"
-    assert main(["evaluate", "--policy", "reference", "--gait", "trot", "--episodes", "2", "--json", str(out)]) == 0
+    try:
+        torch.set_num_threads(2)
+        assert main(["evaluate", "--policy", "reference", "--gait", "trot", "--episodes", "2", "--json", str(out)]) == 0
+        assert torch.get_num_threads() == 1  # the policy shares the CPU with the simulator
+    finally:
+        torch.set_num_threads(threads)
     data = json.loads(out.read_text())
     assert KEYS <= set(data["per_gait"]["trot"]) and KEYS <= set(data["total"])
+    trot = data["per_gait"]["trot"]
+    assert len(trot["fall_times_s"]) == sum(trot["falls"].values())
     assert "| trot |" in capsys.readouterr().out
 
 
