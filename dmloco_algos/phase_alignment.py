@@ -42,6 +42,7 @@ class PhaseAlignedExpert:
     privileged_obs: bool = True
     history_length: int = 0
     _phase: np.ndarray | None = field(default=None, init=False, repr=False)
+    _restart: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.search) and self.search >= 0) or self.candidates < 1:
@@ -52,8 +53,12 @@ class PhaseAlignedExpert:
         self._duty = np.array([g.duty for g in table])
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Forget the phase estimates (all robots: they restart from the env's clock)."""
-        self._phase = None
+        """Forget the phase estimates of the robots in ``mask`` (all if ``None``): on their next
+        frame they restart from the env's clock."""
+        if mask is None or self._phase is None:
+            self._phase = None
+        else:
+            self._restart = self._restart | np.asarray(mask, dtype=bool)
         self.expert.reset(mask)
 
     @property
@@ -68,11 +73,12 @@ class PhaseAlignedExpert:
             predicted phase without searching (e.g. an episode's final frame).
         """
         gait = np.argmax(observation["goal"][:, 3:], axis=1)
+        clock = self._clock_phase(observation["privileged"], gait)
         if self._phase is None:
-            self._phase = self._clock_phase(observation["privileged"], gait)
-            predicted = self._phase
+            predicted, self._restart = clock, np.zeros(len(gait), dtype=bool)
         else:
-            predicted = np.mod(self._phase + self._frequency[gait] * CONTROL_DT, 1.0)
+            predicted = np.where(self._restart, clock, np.mod(self._phase + self._frequency[gait] * CONTROL_DT, 1.0))
+            self._restart[:] = False
         shifts = np.linspace(-self.search, self.search, self.candidates) if executed is not None else np.zeros(1)
         trial = np.mod(predicted[:, None] + shifts[None], 1.0)  # (N, K)
         n, k = trial.shape

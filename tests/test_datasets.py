@@ -156,6 +156,10 @@ def test_phase_aligned_labels_follow_a_driver_that_steps_to_another_clock():
     assert np.mean(aligned) < 0.05 * np.mean(on_env_clock)
     lead = np.mod(labeller.phase - info["gait_phase"][:, 0] + 0.5, 1.0) - 0.5  # estimate minus env clock
     np.testing.assert_allclose(lead, 0.2 - 0.06, atol=0.02)  # labelled at the frame before the last step
+    labeller.reset(np.array([True, False, False, False]))  # robot 0 restarts from the env's clock
+    labeller.label(observation, driver(observation))
+    lead = np.mod(labeller.phase - info["gait_phase"][:, 0] + 0.5, 1.0) - 0.5
+    assert abs(lead[0]) <= 0.03 + 1e-6 and np.all(np.abs(lead[1:] - 0.2) < 0.02)
 
 
 def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatch):
