@@ -71,6 +71,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "disagree with the driver; see the README's DAgger section)",
     )
     collect.add_argument(
+        "--random-initial-phase",
+        action="store_true",
+        help="start each episode's gait clock at a random phase (initial_phase=None), as before phase 0 was the default",
+    )
+    collect.add_argument(
         "--dataset-id",
         metavar="ID",
         help="write the combined dataset under this id instead (e.g. a second DART set at another noise level)",
@@ -153,6 +158,8 @@ def run_collect(args: argparse.Namespace) -> int:
 
         parse_dataset_id(args.dataset_id)  # a malformed id fails now, not after the collection
         kwargs.update(names={"multigait": args.dataset_id}, per_gait=False)
+    if args.random_initial_phase:
+        kwargs["env_options"] = {"initial_phase": None}
     episodes = 1 if args.sample else args.episodes_per_gait
     with tqdm(desc="collect", unit="episode") as bar:
         datasets = collect(policies, episodes, args.seed, algorithm, progress=bar.update, **kwargs)

@@ -105,6 +105,7 @@ def record_episodes(
     action_noise: float = 0.0,
     driver: BatchPolicy | None = None,
     align_phase: bool = True,
+    env_options: dict[str, Any] | None = None,
 ) -> tuple[list[Episode], np.ndarray]:
     """Run ``num_envs`` episodes at once; returns the episodes and which ones to keep.
 
@@ -114,11 +115,12 @@ def record_episodes(
         then cut at their first fall and all kept (see the module docstring).
     :param align_phase: with a driver, label at the gait phase the driver steps in
         (:class:`~dmloco_algos.phase_alignment.PhaseAlignedExpert`) instead of the env's clock.
+    :param env_options: extra Aliengo env options (e.g. ``{"initial_phase": None}``).
     """
     if not np.isfinite(action_noise) or action_noise < 0:
         raise ValueError(f"action_noise={action_noise} must be a finite number >= 0")
     needs = _EnvNeeds(policy.privileged_obs, driver.history_length if driver is not None else policy.history_length)
-    env = make_eval_env(env_id, num_envs, needs)
+    env = make_eval_env(env_id, num_envs, needs, **(env_options or {}))
     observation, info = env.reset(seed=seed)
     policy.reset(None)
     if driver is not None:
@@ -254,11 +256,13 @@ def collect_gait(
     action_noise: float = 0.0,
     driver: Any = None,
     align_phase: bool = True,
+    env_options: dict[str, Any] | None = None,
 ) -> tuple[list[Episode], int]:
     """Keep ``episodes`` filtered episodes of ``gait``; returns them and how many were run.
 
     :param driver: the policy that acts while ``policy`` labels (see :func:`record_episodes`).
     :param align_phase: with a driver, label at the driver's gait phase (see :func:`record_episodes`).
+    :param env_options: extra Aliengo env options (see :func:`record_episodes`).
     """
     policy = as_batch_policy(policy)
     driver = as_batch_policy(driver) if driver is not None else None
@@ -277,6 +281,7 @@ def collect_gait(
             action_noise,
             driver,
             align_phase,
+            env_options,
         )
         kept.extend(episode for episode, ok in zip(recorded, keep) if ok)
         run += n
@@ -381,6 +386,7 @@ def collect(
     driver: Any = None,
     driver_name: str = "",
     align_phase: bool = True,
+    env_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Build the per-gait datasets and the combined one; returns {dataset id: dataset}.
 
@@ -391,6 +397,7 @@ def collect(
     :param driver: one policy that acts in every gait while the experts label (DAgger).
     :param driver_name: how the description names the driver.
     :param align_phase: with a driver, the experts label at the driver's gait phase.
+    :param env_options: extra Aliengo env options for every episode (e.g. ``{"initial_phase": None}``).
     """
     names = names or {gait: dataset_id(gait) for gait in list(policies) + ["multigait"]}
     if driver is not None and not driver_name:
@@ -408,6 +415,7 @@ def collect(
             action_noise=action_noise,
             driver=driver,
             align_phase=align_phase,
+            env_options=env_options,
         )
         everything.extend(kept)
         if not per_gait:

@@ -162,6 +162,17 @@ def test_phase_aligned_labels_follow_a_driver_that_steps_to_another_clock():
     assert abs(lead[0]) <= 0.03 + 1e-6 and np.all(np.abs(lead[1:] - 0.2) < 0.02)
 
 
+def test_env_options_reach_the_collection_env():
+    def first_labels(phase):
+        episodes, _ = datasets.record_episodes(
+            ReferenceController(), "DMLoco-Pace-v0", 2, seed=0, steps=30, env_options={"initial_phase": phase}
+        )
+        return np.stack([episode.infos["expert_action"][0] for episode in episodes])
+
+    np.testing.assert_array_equal(first_labels(0.0), first_labels(0.0))
+    assert not np.allclose(first_labels(0.0), first_labels(0.5), atol=0.05)  # the clock-driven labels moved
+
+
 def test_missing_and_corrupt_datasets_name_file_and_command(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="dmloco collect"):
