@@ -56,6 +56,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--json", type=Path, help="write the results here")
     evaluate.add_argument("--no-randomize", action="store_true", help="evaluate on the nominal robot")
+    evaluate.add_argument(
+        "--random-initial-phase",
+        action="store_true",
+        help="velocity task: start each episode's gait clock at a random phase (the env before phase 0 was the default)",
+    )
     evaluate.set_defaults(run=run_evaluate)
 
 
@@ -91,6 +96,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise SystemExit(f"--episodes={args.episodes} must be at least 1")
+    if args.random_initial_phase and args.task != "velocity":
+        raise ValueError(f"--random-initial-phase applies to --task velocity, not {args.task!r}")
     policy = load_policy(args.policy)
     if args.task == "velocity":
         gaits = args.gait or list(GAITS)
@@ -98,7 +105,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
             gait_index(gait)
         total = len(gaits) * _batches(args.episodes) * EPISODE_STEPS
         with tqdm(total=total, desc="evaluate velocity", unit="step") as bar:
-            result = evaluate_velocity(policy, gaits, args.episodes, args.seed, not args.no_randomize, bar.update)
+            env_options = {"initial_phase": None} if args.random_initial_phase else None
+            result = evaluate_velocity(
+                policy, gaits, args.episodes, args.seed, not args.no_randomize, bar.update, env_options
+            )
+            result["initial_phase"] = "random" if args.random_initial_phase else 0.0
     elif args.task == "language":
         encoder = getattr(policy, "encoder", None)
         if encoder is None:

@@ -129,10 +129,12 @@ def rollout(
     steps: int = EPISODE_STEPS,
     progress: Any = None,
     goals: EpisodeGoals | None = None,
+    env_options: dict[str, Any] | None = None,
 ) -> Rollouts:
     """Run ``episodes`` episodes of ``steps`` steps (batched); a fallen robot stops counting.
 
     :param goals: per-episode goals (else the task draws them).
+    :param env_options: extra Aliengo env options (e.g. ``{"initial_phase": None}``).
     """
     policy = as_batch_policy(policy)
     parts = []
@@ -140,7 +142,7 @@ def rollout(
         n = min(MAX_BATCH, episodes - start)
         batch_goals = None if goals is None else goals.rows(start, start + n)
         override = batch_goals is not None and batch_goals.shown is not None
-        env = make_eval_env(env_id, n, policy, randomize=randomize, override_goals=override)
+        env = make_eval_env(env_id, n, policy, randomize=randomize, override_goals=override, **(env_options or {}))
         parts.append(_rollout_batch(policy, env, seed + start, options, steps, progress, batch_goals))
         env.close()
     return Rollouts.concatenate(parts)
@@ -236,17 +238,24 @@ def evaluate_velocity(
     seed: int = 0,
     randomize: bool = True,
     progress: Any = None,
+    env_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The velocity-tracking protocol; returns ``{"per_gait": {gait: metrics}, "total": metrics}``.
 
     Gait ``g``'s episode ``i`` is seeded ``episode_seed(seed, index(g), i)``: a gait's figures do not depend on which
-    other gaits are evaluated.
+    other gaits are evaluated. ``env_options``: extra Aliengo env options (e.g. ``{"initial_phase": None}``).
     """
     per_gait, pooled = {}, []
     for gait in gaits:
         env_id = f"DMLoco-{gait.capitalize()}-v0"
         records = rollout(
-            policy, env_id, episodes, episode_seed(seed, gait_index(gait)), randomize=randomize, progress=progress
+            policy,
+            env_id,
+            episodes,
+            episode_seed(seed, gait_index(gait)),
+            randomize=randomize,
+            progress=progress,
+            env_options=env_options,
         )
         metrics = episode_metrics(records)
         per_gait[gait] = summarize([metrics])

@@ -92,6 +92,19 @@ def test_cli_evaluate_writes_json_on_one_torch_thread(tmp_path, capsys):
     assert "| trot |" in capsys.readouterr().out
 
 
+def test_cli_evaluate_random_initial_phase_changes_the_episodes(tmp_path, capsys):
+    results = {}
+    for flag in ([], ["--random-initial-phase"]):
+        out = tmp_path / f"eval{len(flag)}.json"
+        args = ["evaluate", "--policy", "reference", "--gait", "pace", "--episodes", "2", "--json", str(out)]
+        assert main(args + flag) == 0
+        results[bool(flag)] = json.loads(out.read_text())
+    assert results[False]["initial_phase"] == 0.0 and results[True]["initial_phase"] == "random"
+    assert results[False]["per_gait"] != results[True]["per_gait"]
+    assert main(["evaluate", "--task", "transition", "--random-initial-phase"]) == 2
+    assert "--random-initial-phase applies to --task velocity" in capsys.readouterr().err
+
+
 def test_cli_demo_writes_video_and_diagram(tmp_path):
     video, diagram = tmp_path / "demo.gif", tmp_path / "gait.png"
     assert (
