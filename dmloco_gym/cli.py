@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.add_argument("--policy", default="expert-trot", help="policy name, SB3 .zip or diffusion-policy .pt path")
     demo.add_argument("--command", nargs=3, type=float, metavar=("VX", "VY", "WZ"), help="velocity command")
     demo.add_argument("--seconds", type=float, default=10.0, help="simulated time")
-    demo.add_argument("--seed", type=int, default=1, help="episode seed (seed 0 of trot is one of the expert's 1 %% falls)")
+    demo.add_argument("--seed", type=int, default=1, help="episode seed")
     demo.add_argument("--video", type=Path, help="write an .mp4 or .gif of the run")
     demo.add_argument("--gait-diagram", type=Path, help="write the foot-contact diagram as PNG")
     demo.add_argument("--realtime", action="store_true", help="pace the simulation at wall-clock speed")
