@@ -131,9 +131,7 @@ def record_episodes(
     actions, rewards, terms, truncs = [], [], [], []
     alive = np.ones(num_envs, dtype=bool)
     alive_steps = []
-    labeller = PhaseAlignedExpert(policy) if driver is not None and align_phase else None
-    if labeller is not None:
-        labeller.reset(None)
+    labeller = PhaseAlignedExpert(policy) if driver is not None and align_phase else None  # fresh: no phase yet
     for _ in range(steps):
         view = _expert_view(observation)
         if driver is None:
