@@ -37,12 +37,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dmloco_algos.phase_alignment import PhaseAlignedExpert
 from dmloco_gym.evaluation import Rollouts, episode_metrics, episode_seed, make_eval_env
 from dmloco_gym.gaits import gait_index
 from dmloco_gym.policies import BatchPolicy, as_batch_policy
 from dmloco_gym.registration import EPISODE_STEPS
-
-from dmloco_algos.phase_alignment import PhaseAlignedExpert
 
 NAMESPACE = "dmloco"
 KEEP_GAIT_ACCURACY: float = 0.9

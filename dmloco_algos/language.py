@@ -259,8 +259,10 @@ def parse_quantities(text: str) -> list[Quantity]:
             continue
         value, j = parsed
         start = tokens[i].start
-        if i > 0 and tokens[i - 1].text in ("minus", "negative", "-") and (
-            tokens[i - 1].text != "-" or tokens[i - 1].end == start
+        if (
+            i > 0
+            and tokens[i - 1].text in ("minus", "negative", "-")
+            and (tokens[i - 1].text != "-" or tokens[i - 1].end == start)
         ):
             value, start = -value, tokens[i - 1].start
         kind, scale, end = _unit_after(lowered, tokens[j - 1].end)
@@ -763,8 +765,7 @@ class LanguageGoalEncoder:
         """The encoder shipped in ``dmloco_algos/assets/language_encoder.pt``."""
         if not PRETRAINED_PATH.exists():
             raise FileNotFoundError(
-                f"{PRETRAINED_PATH} is missing; create it with "
-                "`python examples/train_language_encoder.py`"
+                f"{PRETRAINED_PATH} is missing; create it with `python examples/train_language_encoder.py`"
             )
         return cls.load(PRETRAINED_PATH)
 
@@ -903,7 +904,9 @@ def evaluate_encoder(encoder: LanguageGoalEncoder, data: LabelledSet) -> dict:
         "mae_vx": float(error[:, 0].mean()),
         "mae_vy": float(error[:, 1].mean()),
         "mae_wz": float(error[:, 2].mean()),
-        "distractor_rejection": float(np.mean([not r.recognized for r in results[n:]])) if data.distractors else math.nan,
+        "distractor_rejection": float(np.mean([not r.recognized for r in results[n:]]))
+        if data.distractors
+        else math.nan,
         "confusion": confusion.tolist(),
         "classes": list(CLASSES),
     }

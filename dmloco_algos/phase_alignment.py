@@ -109,6 +109,8 @@ class PhaseAlignedExpert:
         angle = 2 * np.pi * foot_phase
         privileged[:, PRIVILEGED_SLICES["phase_sin"]] = np.sin(angle)
         privileged[:, PRIVILEGED_SLICES["phase_cos"]] = np.cos(angle)
-        privileged[:, PRIVILEGED_SLICES["desired_contact"]] = gaits.desired_contact(foot_phase, self._duty[gait][:, None])
+        privileged[:, PRIVILEGED_SLICES["desired_contact"]] = gaits.desired_contact(
+            foot_phase, self._duty[gait][:, None]
+        )
         out["privileged"] = privileged.astype(observation["privileged"].dtype)
         return out

@@ -113,7 +113,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     elif args.task == "language":
         encoder = getattr(policy, "encoder", None)
         if encoder is None:
-            raise ValueError(f"--task language needs a policy with a language encoder (dmloco-lang); {args.policy!r} has none")
+            raise ValueError(
+                f"--task language needs a policy with a language encoder (dmloco-lang); {args.policy!r} has none"
+            )
         instructions = load_corpus()[args.split]
         total = len(GAITS) * _batches(args.episodes) * EPISODE_STEPS
         with tqdm(total=total, desc=f"evaluate language ({args.split} split)", unit="step") as bar:

@@ -84,7 +84,9 @@ def main() -> None:
             config, run_dir, protocol
         )
         r = results[(state_horizon, action_horizon)]
-        print(f"To={state_horizon} Ta={action_horizon}: success {r['success_pct']:.1f} %, tracking {r['tracking_mse']:.3f}")
+        print(
+            f"To={state_horizon} Ta={action_horizon}: success {r['success_pct']:.1f} %, tracking {r['tracking_mse']:.3f}"
+        )
 
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {

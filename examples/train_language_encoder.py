@@ -146,9 +146,18 @@ def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Pa
     ]
     for name, metrics in ablations.items():
         lines += _summary_rows(ABLATIONS[name][0], metrics)
-    lines += ["", "Bars on the test split: " + ", ".join(f"{k}: {'met' if ok else 'NOT met'}" for k, ok in bars.items()), ""]
+    lines += [
+        "",
+        "Bars on the test split: " + ", ".join(f"{k}: {'met' if ok else 'NOT met'}" for k, ok in bars.items()),
+        "",
+    ]
     for split in ("val", "test"):
-        lines += [f"## Confusion matrix, {split} (instructions and distractors)", "", *_confusion_table(full[split]), ""]
+        lines += [
+            f"## Confusion matrix, {split} (instructions and distractors)",
+            "",
+            *_confusion_table(full[split]),
+            "",
+        ]
     markdown = results_dir / "language_encoder.md"
     markdown.write_text("\n".join(lines), encoding="utf-8")
     payload = {
@@ -174,7 +183,9 @@ def main() -> None:
         learning_rate=args.learning_rate, weight_decay=args.weight_decay,
         velocity_weight=args.velocity_weight, gait_weight=args.gait_weight, progress=True,
     )  # fmt: skip
-    full = train_language_encoder(out_path=args.out_path, config=EncoderConfig(hidden=args.hidden, window=args.window), **training)
+    full = train_language_encoder(
+        out_path=args.out_path, config=EncoderConfig(hidden=args.hidden, window=args.window), **training
+    )
     ablations = {}
     for name in filter(None, (a.strip() for a in args.ablations.split(","))):
         if name not in ABLATIONS:

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dmloco_algos import datasets
+from dmloco_algos.commands import SAMPLE_ID
 from dmloco_algos.phase_alignment import PhaseAlignedExpert
 from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
 from dmloco_gym.gaits import desired_contact
-from dmloco_algos.commands import SAMPLE_ID
 from dmloco_gym.reference import ReferenceController
 
 
@@ -129,8 +129,9 @@ class _ShiftedClockDriver:
         privileged = observation["privileged"].copy()
         sin, cos = privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]]
         foot_phase = np.mod(np.arctan2(sin, cos) / (2 * np.pi) + self.shift, 1.0)
-        privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]] = np.sin(2 * np.pi * foot_phase), np.cos(
-            2 * np.pi * foot_phase
+        privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]] = (
+            np.sin(2 * np.pi * foot_phase),
+            np.cos(2 * np.pi * foot_phase),
         )
         privileged[:, P["desired_contact"]] = desired_contact(foot_phase)
         return self.controller({**observation, "privileged": privileged})

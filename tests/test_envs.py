@@ -49,7 +49,9 @@ def test_gait_clock_starts_at_the_initial_phase():
     gait_offsets = np.array([0.0, 0.0, 0.5, 0.5])  # bound
     _, info = gym.make("DMLoco-Bound-v0").reset(seed=4)
     np.testing.assert_allclose(info["gait_phase"], gait_offsets)
-    phases = {float(gym.make("DMLoco-Bound-v0", initial_phase=None).reset(seed=s)[1]["gait_phase"][0]) for s in range(3)}
+    phases = {
+        float(gym.make("DMLoco-Bound-v0", initial_phase=None).reset(seed=s)[1]["gait_phase"][0]) for s in range(3)
+    }
     assert len(phases) == 3
     _, info = gym.make("DMLoco-Bound-v0", initial_phase=0.25).reset(seed=4)
     np.testing.assert_allclose(info["gait_phase"], np.mod(gait_offsets + 0.25, 1.0))

@@ -128,6 +128,7 @@ def test_shipped_corpus_files_are_up_to_date(tmp_path):
 
 # ---- number reader --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(
     ("text", "expected"),
     [
@@ -253,9 +254,7 @@ def test_training_entry_point_runs(tmp_path: Path):
     from dmloco_algos.language import train_language_encoder
 
     write_corpus(tmp_path / "corpus", n=200)
-    metrics = train_language_encoder(
-        tmp_path / "corpus", tmp_path / "encoder.pt", seed=0, epochs=2, cache_dir=None
-    )
+    metrics = train_language_encoder(tmp_path / "corpus", tmp_path / "encoder.pt", seed=0, epochs=2, cache_dir=None)
     assert {"val", "test"} <= metrics.keys()
     assert 0.0 <= metrics["test"]["gait_accuracy"] <= 1.0
     assert LanguageGoalEncoder.load(tmp_path / "encoder.pt").config == EncoderConfig()
@@ -292,7 +291,9 @@ def test_head_zeroes_axes_it_judges_still(readout):
 
 def test_decoding_does_not_depend_on_the_batch(encoder):
     alone = encoder.encode(["bound backwards slowly"])
-    batched = encoder.encode(["bound backwards slowly", "could you please trot forward at zero point six metres per second now"])
+    batched = encoder.encode(
+        ["bound backwards slowly", "could you please trot forward at zero point six metres per second now"]
+    )
     np.testing.assert_allclose(batched[:1], alone, atol=1e-5)
 
 

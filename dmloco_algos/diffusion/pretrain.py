@@ -241,10 +241,17 @@ def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
 def _initial_policy(config: PretrainConfig, layout: ObservationLayout) -> DiffusionPolicy:
     """The policy of ``config.init_from``, refused if it was made for another layout or network."""
     payload = read_policy_payload(config.init_from)
-    check_layout(ObservationLayout.from_dict(payload["layout"]), asdict(layout), f"init_from {config.init_from}", "the data gives")
+    check_layout(
+        ObservationLayout.from_dict(payload["layout"]),
+        asdict(layout),
+        f"init_from {config.init_from}",
+        "the data gives",
+    )
     for name, want in config.unet.to_dict().items():
         if payload["network"].get(name) != want:
-            raise ValueError(f"init_from {config.init_from} has unet {name}={payload['network'].get(name)!r}, not {want!r}")
+            raise ValueError(
+                f"init_from {config.init_from} has unet {name}={payload['network'].get(name)!r}, not {want!r}"
+            )
     if payload["scheduler"].get("num_train_timesteps") != config.num_train_timesteps:
         raise ValueError(
             f"init_from {config.init_from} has num_train_timesteps={payload['scheduler'].get('num_train_timesteps')}, "
