@@ -1,20 +1,17 @@
-"""DMLoco algorithms: gait experts, the diffusion policy, DPPO finetuning, language goals.
+"""DMLoco algorithms, one subpackage per pipeline stage.
 
-Importing the package registers its named policies with ``dmloco_gym.policies`` (``expert-trot``,
-``expert-bound``, ``expert-pace``, ``expert-pronk``, ``dmloco-pretrained``, ``diffuseloco``,
-``dmloco-lang``), for ``dmloco evaluate``.
+- :mod:`dmloco_algos.experts`: the reference controller and the PPO-residual gait experts;
+- :mod:`dmloco_algos.data`: dataset collection (clean, DART, DAgger, phase alignment) and Minari I/O;
+- :mod:`dmloco_algos.diffusion`: the diffusion policy, its sampler and offline pretraining;
+- :mod:`dmloco_algos.language`: the instruction encoder and the language-conditioned policy;
+- :mod:`dmloco_algos.dppo`: online finetuning of the diffusion policy (DPPO);
+- :mod:`dmloco_algos.common`: pieces the stages share (SB3 adapters, manifests, CLI helpers).
+
+Named policies (``reference``, ``expert-<gait>``, ``dmloco-pretrained``, ``diffuseloco``,
+``dmloco-lang``) are loaded by :func:`dmloco_algos.registry.load_policy`; the ``dmloco``
+command is :func:`dmloco_algos.cli.main`.
 """
 
-from functools import partial
+from dmloco_algos.registry import load_policy, register_policy
 
-from dmloco_algos.experts import ExpertConfig, ExpertPolicy, load_expert, train_expert
-from dmloco_gym.gaits import GAITS
-from dmloco_gym.policies import register_policy
-
-for _gait in GAITS:
-    register_policy(f"expert-{_gait}", partial(load_expert, _gait))
-register_policy("dmloco-pretrained", "dmloco_algos.diffusion.policy:load_pretrained")
-register_policy("diffuseloco", "dmloco_algos.diffusion.policy:load_diffuseloco")
-register_policy("dmloco-lang", "dmloco_algos.language_policy:load_dmloco_lang")
-
-__all__ = ["ExpertConfig", "ExpertPolicy", "load_expert", "train_expert"]
+__all__ = ["load_policy", "register_policy"]

@@ -1,4 +1,4 @@
-"""Named policies for ``dmloco evaluate`` / ``dmloco demo``, and the batched-policy protocol.
+"""The batched-policy protocol that the evaluation harness and the live loop drive.
 
 A policy here is anything that maps a batch of observations to a batch of actions:
 
@@ -8,82 +8,28 @@ A policy here is anything that maps a batch of observations to a batch of action
   single frames) and a method ``reset(mask)`` called when episodes restart;
 * or a Stable-Baselines3 model (anything with ``predict``), used deterministically.
 
-Names map to ``"module:function"`` loaders so that later packages (experts, the diffusion
-policy) add theirs without this module importing them.
+Named policies and checkpoint files are loaded by the algorithms layer
+(``dmloco_algos.registry.load_policy``); this module knows none of them.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 
 class BatchPolicy(Protocol):
+    """What the evaluation harness needs of a policy: a batched call, its observation needs, ``reset``."""
+
     privileged_obs: bool
     history_length: int
 
     def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray: ...
 
     def reset(self, mask: np.ndarray | None = None) -> None: ...
-
-
-POLICY_REGISTRY: dict[str, str | Callable[[], Any]] = {
-    "reference": "dmloco_gym.reference:reference_controller",
-}
-"""Policy name -> ``"module:function"`` (or a function) returning a policy."""
-
-
-def register_policy(name: str, entry_point: str | Callable[[], Any]) -> None:
-    """Make ``name`` loadable by :func:`load_policy`: ``"module:function"`` or a zero-argument function."""
-    POLICY_REGISTRY[name] = entry_point
-
-
-def _known_names() -> list[str]:
-    try:  # the algorithms package registers its named policies on import
-        importlib.import_module("dmloco_algos")
-    except ImportError:
-        pass
-    return sorted(POLICY_REGISTRY)
-
-
-FILE_LOADERS: dict[str, str] = {
-    ".zip": "dmloco_gym.policies:load_sb3_file",
-    ".pt": "dmloco_algos.diffusion.policy:load_pretrained",
-}
-"""File suffix -> ``"module:function"`` taking the path: SB3 models, diffusion-policy checkpoints
-(a shipped policy or a pretraining run's ``checkpoint.pt``, sampled with deterministic DDIM-5)."""
-
-
-def _resolve(entry: str | Callable[..., Any]) -> Callable[..., Any]:
-    if isinstance(entry, str):
-        module, function = entry.split(":")
-        return getattr(importlib.import_module(module), function)
-    return entry
-
-
-def load_policy(name_or_path: str) -> BatchPolicy:
-    """A policy by registered name (see :data:`POLICY_REGISTRY`) or from a file (see :data:`FILE_LOADERS`)."""
-    names = _known_names()
-    if name_or_path in POLICY_REGISTRY:
-        return as_batch_policy(_resolve(POLICY_REGISTRY[name_or_path])())
-    path = Path(name_or_path)
-    if path.suffix in FILE_LOADERS and path.exists():
-        return as_batch_policy(_resolve(FILE_LOADERS[path.suffix])(path))
-    raise ValueError(
-        f"unknown policy {name_or_path!r}: not one of {names} and not an existing {'/'.join(FILE_LOADERS)} file"
-    )
-
-
-def load_sb3_file(path: str | Path) -> Any:
-    """A PPO model saved by Stable-Baselines3, on the CPU."""
-    from stable_baselines3 import PPO
-
-    return PPO.load(path, device="cpu")
 
 
 @dataclass

@@ -11,10 +11,23 @@ from dmloco_gym.gaits import GAITS
 EPISODE_STEPS: int = 500
 """10 s episodes at 50 Hz."""
 
+TASK_NAMES: dict[str, str] = {"multigait": "MultiGait", "transition": "Transition"}
+"""Env tasks that are not one gait -> the capitalised name in their id."""
+
+
+def env_id(name: str) -> str:
+    """The registered id of a gait's velocity task or of a named task: ``env_id("trot") == "DMLoco-Trot-v0"``."""
+    if name in GAITS:
+        return f"DMLoco-{name.capitalize()}-v0"
+    if name in TASK_NAMES:
+        return f"DMLoco-{TASK_NAMES[name]}-v0"
+    raise ValueError(f"unknown gait or task {name!r}: expected one of {[*GAITS, *TASK_NAMES]}")
+
+
 ENV_IDS: dict[str, dict[str, Any]] = {
-    **{f"DMLoco-{gait.capitalize()}-v0": {"task": "velocity", "gait": gait} for gait in GAITS},
-    "DMLoco-MultiGait-v0": {"task": "multigait"},
-    "DMLoco-Transition-v0": {"task": "transition"},
+    **{env_id(gait): {"task": "velocity", "gait": gait} for gait in GAITS},
+    env_id("multigait"): {"task": "multigait"},
+    env_id("transition"): {"task": "transition"},
 }
 """Registered id -> the env options it fixes."""
 

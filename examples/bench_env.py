@@ -20,7 +20,7 @@ from pathlib import Path
 import gymnasium as gym
 
 import dmloco_gym  # noqa: F401
-from dmloco_gym.reference import ReferenceController
+from dmloco_algos.experts.reference import ReferenceController
 
 
 @dataclass

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 import dmloco_gym  # noqa: F401
-from dmloco_algos import experts
+from dmloco_algos.experts import residual as experts
 from dmloco_gym.evaluation import evaluate_velocity
 from dmloco_gym.gaits import GAITS
 from dmloco_gym.io import atomic_write_json

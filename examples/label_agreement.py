@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import dmloco_gym  # noqa: F401  (points Minari at datasets/)
-from dmloco_algos.datasets import DAGGER_DATASET, DART_DATASET, load
+from dmloco_algos.data.collection import DAGGER_DATASET, DART_DATASET, load
 from dmloco_algos.diffusion.experiments import parse_args
 
 

@@ -21,7 +21,7 @@ os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from dmloco_algos.language import LanguageGoalEncoder  # noqa: E402
+from dmloco_algos.language.encoder import LanguageGoalEncoder  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "language_handwritten.md"
 TOLERANCE = 0.1

@@ -22,7 +22,7 @@ os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
 import torch  # noqa: E402
 
-from dmloco_algos.language import (  # noqa: E402
+from dmloco_algos.language.encoder import (  # noqa: E402
     CLASSES,
     PRETRAINED_PATH,
     EncoderConfig,
@@ -30,7 +30,7 @@ from dmloco_algos.language import (  # noqa: E402
     train_language_encoder,
 )
 from dmloco_gym.gaits import GAITS  # noqa: E402
-from dmloco_gym.language import DATASET_DIR, write_corpus  # noqa: E402
+from dmloco_gym.language.corpus import DATASET_DIR, write_corpus  # noqa: E402
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 ABLATIONS: dict[str, tuple[str, dict]] = {

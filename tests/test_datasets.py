@@ -7,12 +7,12 @@ import minari
 import numpy as np
 import pytest
 
-from dmloco_algos import datasets
-from dmloco_algos.commands import SAMPLE_ID
-from dmloco_algos.phase_alignment import PhaseAlignedExpert
+from dmloco_algos.data import collection as datasets
+from dmloco_algos.data.collection import SAMPLE_DATASET as SAMPLE_ID
+from dmloco_algos.data.phase_alignment import PhaseAlignedExpert
+from dmloco_algos.experts.reference import ReferenceController
 from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
 from dmloco_gym.gaits import desired_contact
-from dmloco_gym.reference import ReferenceController
 
 
 def test_committed_sample_loads_offline_with_metadata_and_infos():

@@ -312,7 +312,7 @@ def test_named_loaders_pick_their_samplers_and_name_the_missing_command(tmp_path
     assert dmloco.policy.sampler == SamplerConfig("ddim", 5, 0.0) and dmloco.deterministic
     assert diffuseloco.policy.sampler == SamplerConfig("ddpm", 100, 0.0) and not diffuseloco.deterministic
     assert dmloco.history_length == 4 and dmloco.privileged_obs is False
-    from dmloco_gym.policies import load_policy
+    from dmloco_algos.registry import load_policy
 
     by_path = load_policy(str(path))  # `dmloco evaluate --policy runs/.../checkpoint.pt`
     assert by_path.policy.sampler == SamplerConfig("ddim", 5, 0.0) and by_path.deterministic

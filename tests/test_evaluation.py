@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from dmloco_gym.cli import main
+from dmloco_algos.cli import main
+from dmloco_algos.registry import load_policy
 from dmloco_gym.evaluation import Rollouts, episode_metrics, evaluate_transition, evaluate_velocity, fall_times
 from dmloco_gym.metrics import contact_schedule
-from dmloco_gym.policies import as_batch_policy, load_policy
+from dmloco_gym.policies import as_batch_policy
 from dmloco_gym.robots.kinematics import leg_fk, leg_ik
 
 KEYS = {"success_rate", "tracking_mse", "yaw_mse", "gait_accuracy", "episodes"}

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-import dmloco_algos.experts as experts
-from dmloco_gym.cli import main
+import dmloco_algos.experts.residual as experts
+from dmloco_algos.cli import main
+from dmloco_algos.registry import load_policy
 from dmloco_gym.evaluation import evaluate_velocity
-from dmloco_gym.policies import load_policy
 
 
 def test_compose_action_bounds_the_residual():

@@ -1,4 +1,4 @@
-"""Instruction corpus (dmloco_gym.language) and language goal encoder (dmloco_algos.language)."""
+"""Instruction corpus (dmloco_gym.language.corpus) and language goal encoder (dmloco_algos.language.encoder)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from dmloco_algos.language import (
+from dmloco_algos.language.encoder import (
     FORMAT_VERSION,
     PRETRAINED_PATH,
     STOP_GOAL,
@@ -20,7 +20,7 @@ from dmloco_algos.language import (
     parse_quantities,
 )
 from dmloco_gym.gaits import COMMAND_RANGES, GAITS, GOAL_SIZE, VY_RANGE
-from dmloco_gym.language import (
+from dmloco_gym.language.corpus import (
     CORES,
     DATASET_DIR,
     DEFAULT_GAIT,
@@ -122,7 +122,7 @@ def test_shipped_corpus_files_are_up_to_date(tmp_path):
     written = write_corpus(tmp_path)
     for name, path in written.items():
         shipped = DATASET_DIR / name
-        assert shipped.exists(), f"{shipped} missing; run `python -m dmloco_gym.language`"
+        assert shipped.exists(), f"{shipped} missing; run `python -m dmloco_gym.language.corpus`"
         assert shipped.read_bytes() == path.read_bytes(), f"{shipped} is stale; regenerate it"
 
 
@@ -251,7 +251,7 @@ def test_config_validation():
 
 @pytest.mark.slow
 def test_training_entry_point_runs(tmp_path: Path):
-    from dmloco_algos.language import train_language_encoder
+    from dmloco_algos.language.encoder import train_language_encoder
 
     write_corpus(tmp_path / "corpus", n=200)
     metrics = train_language_encoder(tmp_path / "corpus", tmp_path / "encoder.pt", seed=0, epochs=2, cache_dir=None)
@@ -261,7 +261,7 @@ def test_training_entry_point_runs(tmp_path: Path):
 
 
 def test_alignment_loss_scores_speed_only_on_moving_axes():
-    from dmloco_algos.language import CLASSES, alignment_loss
+    from dmloco_algos.language.encoder import CLASSES, alignment_loss
 
     logits = torch.zeros(2, len(CLASSES))
     classes = torch.tensor([0, CLASSES.index("none")])
@@ -278,7 +278,7 @@ def test_alignment_loss_scores_speed_only_on_moving_axes():
 
 @pytest.mark.parametrize("readout", ["tokens", "sentence"])
 def test_head_zeroes_axes_it_judges_still(readout):
-    from dmloco_algos.language import MiniLMFeaturizer
+    from dmloco_algos.language.encoder import MiniLMFeaturizer
 
     head = GoalHead(EncoderConfig(readout=readout)).eval()
     features = MiniLMFeaturizer()(["trot forward at 0.5 m/s", "pace left slowly"]).to_torch()
@@ -298,8 +298,8 @@ def test_decoding_does_not_depend_on_the_batch(encoder):
 
 
 def test_language_policy_exposes_its_encoder():
-    from dmloco_algos.language_policy import LanguagePolicy
-    from dmloco_gym.reference import reference_controller
+    from dmloco_algos.experts.reference import reference_controller
+    from dmloco_algos.language.policy import LanguagePolicy
 
     encoder = LanguageGoalEncoder(GoalHead(EncoderConfig()))
     inner = reference_controller()
@@ -309,7 +309,7 @@ def test_language_policy_exposes_its_encoder():
 
 
 def test_language_evaluation_needs_an_encoder(capsys):
-    from dmloco_gym.cli import main
+    from dmloco_algos.cli import main
 
     assert main(["evaluate", "--policy", "reference", "--task", "language", "--episodes", "1"]) == 2
     assert "needs a policy with a language encoder" in capsys.readouterr().err

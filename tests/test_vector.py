@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from dmloco_gym.sb3 import SB3VecEnv
+from dmloco_algos.common.sb3 import SB3VecEnv
 from dmloco_gym.wrappers import FrameHistory, VectorFrameHistory
 
 N = 3

@@ -2,7 +2,7 @@
 
 ``load_pretrained`` (DDIM 5 steps, the DMLoco policy) and ``load_diffuseloco`` (the same
 offline recipe sampled with DDPM 100, the DiffuseLoco baseline) are the zero-argument loaders
-for ``dmloco_gym.policies.register_policy``; ``cli.register`` adds ``dmloco pretrain``.
+of ``dmloco_algos.registry``; ``cli.register`` adds ``dmloco pretrain``.
 
 Names are imported on first use (torch and diffusers take seconds to import; the ``dmloco``
 CLI and the policy registry should not pay for them until a diffusion policy is used). The

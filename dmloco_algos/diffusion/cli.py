@@ -1,6 +1,6 @@
 """``dmloco pretrain``: offline pretraining of the diffusion policy (checkpointed, resumable).
 
-The lead wires :func:`register` into ``dmloco_algos.commands.register``.
+Registered by ``dmloco_algos.cli``.
 """
 
 from __future__ import annotations

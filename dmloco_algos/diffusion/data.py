@@ -42,12 +42,12 @@ class EpisodeArrays:
 
 
 def load_episodes(dataset_id: str) -> list[EpisodeArrays]:
-    """All episodes of a Minari dataset (through :func:`dmloco_algos.datasets.load`), as float32 arrays.
+    """All episodes of a Minari dataset (through :func:`dmloco_algos.data.collection.load`), as float32 arrays.
 
     The action targets are the expert's labels ``infos["expert_action"]`` where the dataset has
     them (they differ from the executed ``actions`` in a DART dataset), else ``actions``.
     """
-    from dmloco_algos.datasets import load
+    from dmloco_algos.data.collection import load
 
     dataset = load(dataset_id)
     return [

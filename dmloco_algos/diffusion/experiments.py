@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 import numpy as np
 import torch
 
-from dmloco_algos.datasets import SAMPLE_DATASET
+from dmloco_algos.data.collection import SAMPLE_DATASET
 from dmloco_algos.diffusion.network import UnetConfig
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_algos.diffusion.pretrain import PretrainConfig

@@ -41,6 +41,7 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
+from dmloco_algos.common.assets import ASSETS_DIR
 from dmloco_algos.diffusion.checkpoint import (
     FORMAT_VERSION,
     POLICY_KIND,
@@ -55,7 +56,7 @@ from dmloco_algos.diffusion.network import ConditionalUnet1D
 from dmloco_algos.diffusion.normalizer import PolicyNormalizer
 
 SAMPLERS: tuple[str, ...] = ("ddim", "ddpm")
-PRETRAINED_PATH: Path = Path(__file__).resolve().parents[1] / "assets" / "dmloco_pretrained.pt"
+PRETRAINED_PATH: Path = ASSETS_DIR / "dmloco_pretrained.pt"
 """The shipped pretrained policy (fp16 EMA weights), written by ``dmloco pretrain --ship``."""
 
 

@@ -37,7 +37,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from dmloco_algos.phase_alignment import PhaseAlignedExpert
+from dmloco_algos.data.phase_alignment import PhaseAlignedExpert
 from dmloco_gym.evaluation import Rollouts, episode_metrics, episode_seed, make_eval_env
 from dmloco_gym.gaits import gait_index
 from dmloco_gym.policies import BatchPolicy, as_batch_policy
@@ -113,7 +113,7 @@ def record_episodes(
     :param driver: executes its own actions instead of the expert's (DAgger); the episodes are
         then cut at their first fall and all kept (see the module docstring).
     :param align_phase: with a driver, label at the gait phase the driver steps in
-        (:class:`~dmloco_algos.phase_alignment.PhaseAlignedExpert`) instead of the env's clock.
+        (:class:`~dmloco_algos.data.phase_alignment.PhaseAlignedExpert`) instead of the env's clock.
     :param env_options: extra Aliengo env options (e.g. ``{"initial_phase": None}``).
     """
     if not np.isfinite(action_noise) or action_noise < 0:
@@ -294,7 +294,7 @@ def collect_gait(
 
 def code_permalink() -> str:
     """This module at the current git commit (or the package version outside a checkout)."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True

@@ -1,7 +1,7 @@
 """Gait experts: a PPO residual on top of the clock-driven reference controller (PMTG).
 
 Plain PPO needs tens of millions of samples per gait on a GPU; this machine has 2 CPU cores. The
-reference controller (:mod:`dmloco_gym.reference`) already produces each gait's foot-contact
+reference controller (:mod:`dmloco_algos.experts.reference`) already produces each gait's foot-contact
 rhythm from the gait clock; PPO learns a bounded residual on its joint targets that keeps the
 robot upright and tracks the command. An expert observes the privileged signals (gait clock,
 base velocity, contacts); the diffusion policy trained on its data later does not.
@@ -23,11 +23,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorWrapper
 
+from dmloco_algos.common.assets import ASSETS_DIR
+from dmloco_algos.experts.reference import ReferenceController
 from dmloco_gym.gaits import gait_index
 from dmloco_gym.io import atomic_write, atomic_write_json
-from dmloco_gym.reference import ReferenceController
 
-ASSETS = Path(__file__).resolve().parent / "assets" / "experts"
+ASSETS = ASSETS_DIR / "experts"
 """Where the shipped experts and their manifest live."""
 MANIFEST = ASSETS / "manifest.json"
 
@@ -115,7 +116,7 @@ def make_training_env(config: ExpertConfig):
     """The SB3 VecEnv an expert trains in: gait reward, randomization, residual actions."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from dmloco_gym.sb3 import SB3VecEnv
+    from dmloco_algos.common.sb3 import SB3VecEnv
 
     env = gym.make_vec(
         f"DMLoco-{config.gait.capitalize()}-v0",
@@ -281,6 +282,11 @@ def load_expert(gait: str) -> ExpertPolicy:
     entry = _manifest_entry(gait)
     if entry.get("sha256") and entry["sha256"] != sha256(path):
         raise ValueError(f"{path} does not match the checksum in {MANIFEST}; re-run `dmloco ship-expert --gait {gait}`")
+    return ExpertPolicy.load(path)
+
+
+def load_expert_file(path: str | Path) -> ExpertPolicy:
+    """A gait-expert checkpoint (a run's ``checkpoint.zip``): the PPO residual on its reference controller."""
     return ExpertPolicy.load(path)
 
 

@@ -1,29 +1,16 @@
-"""The ``dmloco`` command.
-
-Subcommands come from :data:`COMMAND_MODULES`: each module has ``register(subparsers)`` that adds
-its parsers with ``set_defaults(run=function)``. ``dmloco_gym`` provides ``demo`` and
-``evaluate``; ``dmloco_algos`` adds training, data collection and language commands.
-"""
+"""``dmloco demo`` and ``dmloco evaluate``: run any policy in the env layer's live loop or protocols."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 
-COMMAND_MODULES: tuple[str, ...] = ("dmloco_gym.cli", "dmloco_algos.commands")
+from dmloco_gym.gaits import GAITS
+from dmloco_gym.registration import TASK_NAMES, env_id
 
-TASK_IDS: dict[str, str] = {
-    "trot": "DMLoco-Trot-v0",
-    "bound": "DMLoco-Bound-v0",
-    "pace": "DMLoco-Pace-v0",
-    "pronk": "DMLoco-Pronk-v0",
-    "multigait": "DMLoco-MultiGait-v0",
-    "transition": "DMLoco-Transition-v0",
-}
+TASK_IDS: dict[str, str] = {name: env_id(name) for name in (*GAITS, *TASK_NAMES)}
+"""``dmloco demo --task`` choices -> registered env ids."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -67,8 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_demo(args: argparse.Namespace) -> int:
     """Run one episode of ``args.task`` with ``args.policy`` and print metrics while it runs."""
     import dmloco_gym  # noqa: F401  (registers the envs)
+    from dmloco_algos.registry import load_policy
     from dmloco_gym.live import drive, make_live_env, save_outputs
-    from dmloco_gym.policies import load_policy
 
     policy = load_policy(args.policy)
     env = make_live_env(
@@ -87,10 +74,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     """Run an evaluation protocol, print the table and optionally write JSON."""
     from tqdm import tqdm
 
+    from dmloco_algos.registry import load_policy
     from dmloco_gym.evaluation import evaluate_language, evaluate_transition, evaluate_velocity, format_table
     from dmloco_gym.gaits import GAITS, gait_index
-    from dmloco_gym.language import load_corpus
-    from dmloco_gym.policies import load_policy
+    from dmloco_gym.language.corpus import load_corpus
     from dmloco_gym.registration import EPISODE_STEPS
     from dmloco_gym.tasks import TRANSITION_PAIRS, TRANSITION_SPEEDS
 
@@ -143,45 +130,3 @@ def _batches(episodes: int) -> int:
     from dmloco_gym.evaluation import MAX_BATCH
 
     return -(-episodes // MAX_BATCH)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dmloco", description="DMLoco-Gym: environments, experts, diffusion policies")
-    subparsers = parser.add_subparsers(dest="command_name", required=True)
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as error:
-            if error.name != name:
-                raise
-            continue
-        module.register(subparsers)
-    return parser
-
-
-def one_torch_thread() -> None:
-    """Policies share the CPU with the simulator: PyTorch gets one thread (if it is installed).
-
-    With a thread per core, two ``dmloco`` jobs on a 2-core machine oversubscribe it and run tens of
-    times slower. ``dmloco pretrain`` then sets its configured count (``PretrainConfig.num_threads``).
-    """
-    try:
-        import torch
-    except ImportError:
-        return
-    torch.set_num_threads(1)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``dmloco`` console script."""
-    args = build_parser().parse_args(argv)
-    one_torch_thread()
-    try:
-        return int(args.run(args) or 0)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"dmloco: error: {error}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

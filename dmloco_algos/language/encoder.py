@@ -74,9 +74,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from dmloco_algos.common.assets import ASSETS_DIR
 from dmloco_gym.gaits import COMMAND_RANGES, GAITS, gait_index, make_goal
 from dmloco_gym.io import atomic_write
-from dmloco_gym.language import (
+from dmloco_gym.language.corpus import (
     DATASET_DIR,
     DEFAULT_GAIT,
     FRACTIONS,
@@ -101,7 +102,7 @@ CLASSES: tuple[str, ...] = (*GAITS, NO_LOCOMOTION)
 """Classes of the gait head: the four gaits, then "no locomotion meaning"."""
 STOP_GOAL: np.ndarray = make_goal(0.0, 0.0, 0.0, DEFAULT_GAIT)
 """Goal returned for an instruction that is not recognized: stand, in the default gait."""
-PRETRAINED_PATH: Path = Path(__file__).resolve().parent / "assets" / "language_encoder.pt"
+PRETRAINED_PATH: Path = ASSETS_DIR / "language_encoder.pt"
 """The shipped encoder weights, see :meth:`LanguageGoalEncoder.pretrained`."""
 FEATURE_CACHE_DIR: Path = Path(tempfile.gettempdir()) / "dmloco_language_features"
 FEATURES_VERSION: str = "4"

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dmloco_algos.language import LanguageGoalEncoder
+from dmloco_algos.language.encoder import LanguageGoalEncoder
 from dmloco_gym.policies import BatchPolicy
 
 

@@ -1,0 +1,1 @@
+"""Pieces every stage shares: SB3 adapters, the artifact manifest, CLI helpers."""

@@ -1,0 +1,1 @@
+"""DPPO: online PPO finetuning of the diffusion policy (DMLoco stage 2)."""

@@ -1,0 +1,1 @@
+"""The instruction corpus: free-form English locomotion commands with their goal labels."""
