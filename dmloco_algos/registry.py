@@ -21,17 +21,17 @@ PolicyEntry = str | Callable[[], Any]
 
 POLICY_REGISTRY: dict[str, PolicyEntry] = {
     "reference": "dmloco_algos.experts.reference:reference_controller",
-    **{f"expert-{gait}": f"dmloco_algos.experts.residual:load_expert:{gait}" for gait in GAITS},
-    "dmloco-pretrained": "dmloco_algos.diffusion.policy:load_pretrained",
-    "diffuseloco": "dmloco_algos.diffusion.policy:load_diffuseloco",
+    **{f"expert-{gait}": f"dmloco_algos.experts.policy:load_expert:{gait}" for gait in GAITS},
+    "dmloco-pretrained": "dmloco_algos.diffusion.loading:load_pretrained",
+    "diffuseloco": "dmloco_algos.diffusion.loading:load_diffuseloco",
     "dmloco-lang": "dmloco_algos.language.policy:load_dmloco_lang",
 }
 """Policy name -> ``"module:function"`` (``"module:function:argument"`` passes one string), or a
 zero-argument function, returning a policy."""
 
 FILE_LOADERS: dict[str, str] = {
-    ".zip": "dmloco_algos.experts.residual:load_expert_file",
-    ".pt": "dmloco_algos.diffusion.policy:load_pretrained",
+    ".zip": "dmloco_algos.experts.policy:load_expert_file",
+    ".pt": "dmloco_algos.diffusion.loading:load_pretrained",
 }
 """File suffix -> ``"module:function"`` taking the path: gait-expert checkpoints (SB3 zips that
 say they are DMLoco experts; any other zip is refused) and diffusion-policy checkpoints (a

@@ -18,20 +18,24 @@ Metrics (after a 1 s warm-up, over the steps the robot is upright):
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
-from dmloco_gym.gaits import GAITS, gait_index
+from dmloco_gym import registration
+from dmloco_gym.gaits import GAITS, gait_index, split_goal
 from dmloco_gym.metrics import WINDOW, recognise_gait, tracking_errors
-from dmloco_gym.policies import BatchPolicy, as_batch_policy
+from dmloco_gym.policies import BatchPolicy, PolicyLike, as_batch_policy
 from dmloco_gym.registration import EPISODE_STEPS
 from dmloco_gym.robots.aliengo import CONTROL_DT
 from dmloco_gym.tasks import TRANSITION_PAIRS, TRANSITION_SPEEDS
-from dmloco_gym.wrappers import VectorFrameHistory, VectorGoalOverride
+from dmloco_gym.wrappers import GoalEncoder, VectorFrameHistory, VectorGoalOverride
+
+Progress = Callable[[], Any]
+"""Called once per simulated batch step (e.g. a tqdm bar's ``update``)."""
 
 WARMUP_STEPS: int = int(round(1.0 / CONTROL_DT))
 """Steps ignored by the metrics at the start of an episode (and after a transition)."""
@@ -102,8 +106,8 @@ def make_eval_env(
 
 
 @dataclass
-class EpisodeGoals:
-    """Per-episode goals: what the env commands (and scores), and optionally what the policy sees.
+class EvaluationGoals:
+    """Per-episode goals of an evaluation: what the env commands (and scores), and optionally what the policy sees.
 
     :param commands: (episodes, 3) commanded velocities.
     :param gaits: (episodes,) commanded gait indices.
@@ -114,21 +118,22 @@ class EpisodeGoals:
     gaits: np.ndarray
     shown: np.ndarray | None = None
 
-    def rows(self, start: int, stop: int) -> EpisodeGoals:
+    def rows(self, start: int, stop: int) -> EvaluationGoals:
+        """Episodes ``start..stop - 1``."""
         shown = None if self.shown is None else self.shown[start:stop]
-        return EpisodeGoals(self.commands[start:stop], self.gaits[start:stop], shown)
+        return EvaluationGoals(self.commands[start:stop], self.gaits[start:stop], shown)
 
 
 def rollout(
-    policy: Any,
+    policy: PolicyLike,
     env_id: str,
     episodes: int,
     seed: int,
     options: dict[str, Any] | None = None,
     randomize: bool = True,
     steps: int = EPISODE_STEPS,
-    progress: Any = None,
-    goals: EpisodeGoals | None = None,
+    progress: Progress | None = None,
+    goals: EvaluationGoals | None = None,
     env_options: dict[str, Any] | None = None,
 ) -> Rollouts:
     """Run ``episodes`` episodes of ``steps`` steps (batched); a fallen robot stops counting.
@@ -143,7 +148,7 @@ def rollout(
         batch_goals = None if goals is None else goals.rows(start, start + n)
         override = batch_goals is not None and batch_goals.shown is not None
         env = make_eval_env(env_id, n, policy, randomize=randomize, override_goals=override, **(env_options or {}))
-        parts.append(_rollout_batch(policy, env, seed + start, options, steps, progress, batch_goals))
+        parts.append(rollout_batch(policy, env, seed + start, options, steps, progress, batch_goals))
         env.close()
     return Rollouts.concatenate(parts)
 
@@ -155,9 +160,37 @@ def _goal_override(env) -> VectorGoalOverride:
     return layer
 
 
-def _rollout_batch(
-    policy: BatchPolicy, env, seed: int, options, steps: int, progress, goals: EpisodeGoals | None = None
+class StepRecorder(Protocol):
+    """Sees every frame of a :func:`rollout_batch`: the reset's, then each step's (e.g. to write a dataset)."""
+
+    def on_reset(self, observation: dict[str, np.ndarray], info: dict[str, Any]) -> None: ...
+
+    def on_step(
+        self,
+        action: np.ndarray,
+        observation: dict[str, np.ndarray],
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        info: dict[str, Any],
+    ) -> None: ...
+
+
+def rollout_batch(
+    policy: BatchPolicy,
+    env: gym.vector.VectorEnv,
+    seed: int,
+    options: dict[str, Any] | None = None,
+    steps: int = EPISODE_STEPS,
+    progress: Progress | None = None,
+    goals: EvaluationGoals | None = None,
+    recorder: StepRecorder | None = None,
 ) -> Rollouts:
+    """Run one batch of ``env.num_envs`` episodes in ``env`` (seeded ``seed``..): the one rollout loop.
+
+    :param policy: decides every executed action (N, 12) from the observation.
+    :param recorder: also shown the reset and every transition (actions as executed).
+    """
     n = env.num_envs
     if goals is not None:
         options = {**(options or {}), "command": goals.commands, "gait": [int(g) for g in goals.gaits]}
@@ -165,12 +198,17 @@ def _rollout_batch(
             _goal_override(env).set_goals(goals.shown)
     observation, info = env.reset(seed=seed, options=options)
     policy.reset(None)
+    if recorder is not None:
+        recorder.on_reset(observation, info)
     record = {key: [] for key in ("foot_contact", "base_lin_vel", "base_ang_vel", "command", "gait")}
     alive = np.ones(n, dtype=bool)
     alive_steps, terminated = [], np.zeros(n, dtype=bool)
     reasons = np.full(n, "", dtype=object)
     for _ in range(steps):
-        observation, _, term, _, info = env.step(policy(observation))
+        action = policy(observation)
+        observation, reward, term, trunc, info = env.step(action)
+        if recorder is not None:
+            recorder.on_step(action, observation, reward, term, trunc, info)
         for key, values in record.items():
             values.append(np.array(info[key]))
         newly = term & alive
@@ -232,12 +270,12 @@ def summarize(metrics: Iterable[dict[str, np.ndarray]]) -> dict[str, float]:
 
 
 def evaluate_velocity(
-    policy: Any,
+    policy: PolicyLike,
     gaits: Sequence[str] = GAITS,
     episodes: int = 100,
     seed: int = 0,
     randomize: bool = True,
-    progress: Any = None,
+    progress: Progress | None = None,
     env_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The velocity-tracking protocol; returns ``{"per_gait": {gait: metrics}, "total": metrics}``.
@@ -247,10 +285,9 @@ def evaluate_velocity(
     """
     per_gait, pooled = {}, []
     for gait in gaits:
-        env_id = f"DMLoco-{gait.capitalize()}-v0"
         records = rollout(
             policy,
-            env_id,
+            registration.env_id(gait),
             episodes,
             episode_seed(seed, gait_index(gait)),
             randomize=randomize,
@@ -266,14 +303,14 @@ def evaluate_velocity(
 
 
 def evaluate_transition(
-    policy: Any,
+    policy: PolicyLike,
     pairs: Sequence[tuple[str, str]] = TRANSITION_PAIRS,
     speeds: Sequence[float] = TRANSITION_SPEEDS,
     episodes: int = 20,
     seed: int = 0,
     randomize: bool = True,
     switch_time: float = 5.0,
-    progress: Any = None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """The gait-transition protocol: ``{"per_transition": {"trot->bound@0.5": metrics}, "per_speed", "total"}``.
 
@@ -286,7 +323,7 @@ def evaluate_transition(
         for j, speed in enumerate(speeds):
             records = rollout(
                 policy,
-                "DMLoco-Transition-v0",
+                registration.env_id("transition"),
                 episodes,
                 episode_seed(seed, len(GAITS) + len(speeds) * k + j),
                 options={"pair": (first, second), "speed": speed},
@@ -308,13 +345,13 @@ def evaluate_transition(
 
 
 def evaluate_language(
-    policy: Any,
-    encoder: Any,
+    policy: PolicyLike,
+    encoder: GoalEncoder,
     instructions: Sequence[Any],
     episodes: int = 100,
     seed: int = 0,
     randomize: bool = True,
-    progress: Any = None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """The velocity protocol driven by text: each episode gets an instruction of its gait.
 
@@ -328,14 +365,14 @@ def evaluate_language(
         if not mine:
             continue
         chosen = [mine[i % len(mine)] for i in range(episodes)]
-        goals = EpisodeGoals(
+        goals = EvaluationGoals(
             commands=np.array([[item.vx, item.vy, item.wz] for item in chosen]),
             gaits=np.full(episodes, gait_index(gait)),
             shown=np.asarray(encoder.encode([item.text for item in chosen]), dtype=np.float32),
         )
         records = rollout(
             policy,
-            f"DMLoco-{gait.capitalize()}-v0",
+            registration.env_id(gait),
             episodes,
             episode_seed(seed, gait_index(gait)),
             randomize=randomize,
@@ -344,9 +381,7 @@ def evaluate_language(
         )
         metrics = episode_metrics(records)
         per_gait[gait] = summarize([metrics])
-        per_gait[gait]["decoded_gait_accuracy"] = float(
-            np.mean(np.argmax(goals.shown[:, 3:], axis=1) == gait_index(gait))
-        )
+        per_gait[gait]["decoded_gait_accuracy"] = float(np.mean(split_goal(goals.shown)[1] == gait_index(gait)))
         pooled.append(metrics)
     return {"task": "language", "seed": seed, "randomize": randomize, "per_gait": per_gait, "total": summarize(pooled)}
 

@@ -62,6 +62,23 @@ GOAL_SIZE: int = 3 + len(GAITS)
 """Goal layout: ``[vx (m/s), vy (m/s), wz (rad/s), one-hot over GAITS]``."""
 
 
+def _per_gait(attribute: str) -> np.ndarray:
+    """One row per gait of :data:`GAITS` (index = gait index), read-only."""
+    values = np.array([getattr(GAIT_TABLE[name], attribute) for name in GAITS], dtype=np.float64)
+    values.setflags(write=False)
+    return values
+
+
+GAIT_OFFSETS: np.ndarray = _per_gait("offsets")
+"""(gaits, 4) phase offset of each foot (FEET order), fraction of a cycle; row = gait index."""
+GAIT_FREQUENCY: np.ndarray = _per_gait("frequency")
+"""(gaits,) step frequency, Hz."""
+GAIT_DUTY: np.ndarray = _per_gait("duty")
+"""(gaits,) stance fraction of a cycle."""
+GAIT_SWING_HEIGHT: np.ndarray = _per_gait("swing_height")
+"""(gaits,) apex height of a swinging foot, metres."""
+
+
 def gait_index(name: str) -> int:
     """Index of ``name`` in :data:`GAITS`; raises ``ValueError`` naming the bad gait."""
     try:
@@ -94,6 +111,31 @@ def make_goal(vx: float, vy: float, wz: float, gait: str) -> np.ndarray:
     """
     validate_command((vx, vy, wz))
     return np.concatenate([np.asarray([vx, vy, wz], dtype=np.float32), gait_one_hot(gait)])
+
+
+def make_goals(commands: np.ndarray, gaits: np.ndarray) -> np.ndarray:
+    """Batched goals ``[vx, vy, wz, one-hot]``, shape (N, GOAL_SIZE), float32.
+
+    :param commands: (N, 3) velocity commands (m/s, m/s, rad/s), already validated.
+    :param gaits: (N,) gait indices into :data:`GAITS`.
+    """
+    goals = np.zeros((len(commands), GOAL_SIZE))
+    goals[:, :3] = commands
+    goals[np.arange(len(commands)), 3 + np.asarray(gaits)] = 1.0
+    return goals.astype(np.float32)
+
+
+def split_goal(goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`make_goal`: ``(command, gait_index)`` of goals of shape (..., GOAL_SIZE).
+
+    :return: ``command`` (..., 3), a view of the goal's first three entries, and ``gait_index``
+        (...,) int64, the largest entry of the gait part (a decoded, not exactly one-hot goal
+        decodes to its most likely gait).
+    """
+    goal = np.asarray(goal)
+    if goal.ndim == 0 or goal.shape[-1] != GOAL_SIZE:
+        raise ValueError(f"a goal has {GOAL_SIZE} entries [vx, vy, wz, one-hot gait], got shape {goal.shape}")
+    return goal[..., :3], np.argmax(goal[..., 3:], axis=-1)
 
 
 def validate_command(command) -> np.ndarray:

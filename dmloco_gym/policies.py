@@ -8,17 +8,20 @@ A policy here is anything that maps a batch of observations to a batch of action
   single frames) and a method ``reset(mask)`` called when episodes restart;
 * or a Stable-Baselines3 model (anything with ``predict``), used deterministically.
 
-Named policies and checkpoint files are loaded by the algorithms layer
-(``dmloco_algos.registry.load_policy``); this module knows none of them.
+Named policies and checkpoint files are loaded by the layer above (the policy registry of the
+``dmloco`` command); this module knows none of them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, Union
 
 import numpy as np
+
+Observation = dict[str, np.ndarray]
+"""A batch of observations: each key's (N, ...) array."""
 
 
 class BatchPolicy(Protocol):
@@ -27,20 +30,32 @@ class BatchPolicy(Protocol):
     privileged_obs: bool
     history_length: int
 
-    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray: ...
+    def __call__(self, observation: Observation) -> np.ndarray: ...
 
     def reset(self, mask: np.ndarray | None = None) -> None: ...
+
+
+class SB3Model(Protocol):
+    """What the adapter needs of a Stable-Baselines3 model: ``predict`` and its observation space."""
+
+    observation_space: Any
+
+    def predict(self, observation: Observation, deterministic: bool = False) -> tuple[np.ndarray, Any]: ...
+
+
+PolicyLike = Union[BatchPolicy, SB3Model, Callable[[Observation], np.ndarray]]
+"""What the harness accepts as a policy; :func:`as_batch_policy` turns it into a :class:`BatchPolicy`."""
 
 
 @dataclass
 class SB3Policy:
     """Adapts an SB3 model to the batched-policy protocol (deterministic actions)."""
 
-    model: Any
+    model: SB3Model
     privileged_obs: bool = False
     history_length: int = 0
 
-    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+    def __call__(self, observation: Observation) -> np.ndarray:
         action, _ = self.model.predict(observation, deterministic=True)
         return np.asarray(action)
 
@@ -48,7 +63,7 @@ class SB3Policy:
         pass
 
 
-def as_batch_policy(policy: Any) -> BatchPolicy:
+def as_batch_policy(policy: PolicyLike) -> BatchPolicy:
     """Wrap an SB3 model, or a plain callable, so that it exposes the protocol's attributes."""
     if hasattr(policy, "predict") and hasattr(policy, "observation_space") and not callable(policy):
         keys = getattr(policy.observation_space, "spaces", {})
@@ -63,11 +78,11 @@ def as_batch_policy(policy: Any) -> BatchPolicy:
 
 @dataclass
 class _CallablePolicy:
-    fn: Callable[[dict[str, np.ndarray]], np.ndarray]
+    fn: Callable[[Observation], np.ndarray]
     privileged_obs: bool = False
     history_length: int = 0
 
-    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+    def __call__(self, observation: Observation) -> np.ndarray:
         return self.fn(observation)
 
     def reset(self, mask: np.ndarray | None = None) -> None:

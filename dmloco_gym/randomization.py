@@ -79,8 +79,6 @@ class DomainRandomization:
 MAX_DELAY_STEPS: int = 8
 """Largest actuation lag in physics steps (40 ms)."""
 
-RANDOMIZATION_KEYS: tuple[str, ...] = tuple(f.name for f in fields(DomainRandomization))
-
 
 def apply_to_model(model: mujoco.MjModel, nominal: mujoco.MjModel, values: dict, kp: float, kd: float) -> None:
     """Write sampled physical values into ``model`` (a per-robot copy of ``nominal``).

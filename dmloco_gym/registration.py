@@ -34,11 +34,11 @@ ENV_IDS: dict[str, dict[str, Any]] = {
 
 def register_envs() -> None:
     """Register every id of :data:`ENV_IDS` (idempotent)."""
-    for env_id, kwargs in ENV_IDS.items():
-        if env_id in gym.registry:
+    for registered_id, kwargs in ENV_IDS.items():
+        if registered_id in gym.registry:
             continue
         gym.register(
-            id=env_id,
+            id=registered_id,
             entry_point="dmloco_gym.envs:AliengoEnv",
             vector_entry_point="dmloco_gym.envs:AliengoVectorEnv",
             max_episode_steps=EPISODE_STEPS,

@@ -1,6 +1,6 @@
 """Reward terms, one small function each, evaluated for a batch of robots.
 
-Every term maps a :class:`~dmloco_gym.envs.core.StepQuantities` to an (N,) array. The reward
+Every term maps a :class:`~dmloco_gym.quantities.StepQuantities` to an (N,) array. The reward
 is ``sum(scale[name] * term(q))`` over the non-zero scales, and each signed, scaled term is
 reported in ``info`` as ``reward_<name>``; they add up to the reward exactly.
 
@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from dmloco_gym.envs.core import StepQuantities
+    from dmloco_gym.quantities import StepQuantities
 
 TRACKING_SIGMA: float = 0.25
 """Width of the exponential tracking kernels, (m/s)^2 and (rad/s)^2."""

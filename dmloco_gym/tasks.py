@@ -1,6 +1,6 @@
 """Goal schedules: which velocity command and gait a robot is asked for, and when it changes.
 
-A task draws, at every reset, an :class:`EpisodeGoals`: the first goal and an optional list of
+A task draws, at every reset, a :class:`GoalSchedule`: the first goal and an optional list of
 goal changes at given control steps. The environments apply the changes; ``set_goal`` on an env
 changes the goal by hand (transitions, language, teleoperation).
 """
@@ -41,8 +41,8 @@ class GoalChange:
 
 
 @dataclass(frozen=True)
-class EpisodeGoals:
-    """The first goal of an episode and the changes that follow it (sorted by step)."""
+class GoalSchedule:
+    """One episode's goals: the first goal and the changes that follow it (sorted by step)."""
 
     command: tuple[float, float, float]
     gait: int
@@ -89,7 +89,7 @@ class Task:
 
     name: str = "task"
 
-    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> EpisodeGoals:
+    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         raise NotImplementedError
 
 
@@ -120,7 +120,7 @@ class VelocityTask(Task):
     def _draw_gait(self, rng: np.random.Generator) -> int:
         return gait_index(self.gait) if self.gait is not None else int(rng.integers(len(GAITS)))
 
-    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> EpisodeGoals:
+    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         command, gait = _option_goal(options or {})
         if gait is None:
             gait = self._draw_gait(rng)
@@ -132,7 +132,7 @@ class VelocityTask(Task):
             last = int(round(self.episode_seconds / CONTROL_DT))
             for step in range(every, last, every):
                 changes.append(GoalChange(step, sample_command(rng, self.command_sampling), self._draw_gait(rng)))
-        return EpisodeGoals(command, gait, tuple(changes))
+        return GoalSchedule(command, gait, tuple(changes))
 
 
 @dataclass
@@ -167,7 +167,7 @@ class TransitionTask(Task):
             raise ValueError(f"transition pair {pair!r} must name two gaits, e.g. ('trot', 'bound')")
         return gait_index(pair[0]), gait_index(pair[1])
 
-    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> EpisodeGoals:
+    def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         options = options or {}
         pair = options.get("pair")
         first, second = self._check_pair(pair if pair is not None else self.pairs[int(rng.integers(len(self.pairs)))])
@@ -175,7 +175,7 @@ class TransitionTask(Task):
         speed = float(self.speeds[int(rng.integers(len(self.speeds)))] if speed is None else speed)
         command = tuple(float(v) for v in validate_command((speed, 0.0, 0.0)))
         step = int(round(self.switch_time / CONTROL_DT))
-        return EpisodeGoals(command, first, (GoalChange(step, command, second),))
+        return GoalSchedule(command, first, (GoalChange(step, command, second),))
 
 
 def make_task(task: str | Task, gait: str | None = None, **kwargs: Any) -> Task:

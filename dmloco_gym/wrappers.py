@@ -11,6 +11,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
+from dmloco_gym.gaits import split_goal
+
 HISTORY_KEYS: tuple[str, ...] = ("state", "goal")
 DEFAULT_HISTORY: int = 30
 
@@ -128,10 +130,22 @@ class VectorFrameHistory(VectorWrapper):
         return stacked
 
 
-class GoalEncoder(Protocol):
-    """What the language wrappers need of an encoder (``dmloco_algos.language.LanguageGoalEncoder``)."""
+class DecodedGoal(Protocol):
+    """One interpreted instruction: its goal (GOAL_SIZE,), whether it was recognized and why, its gait."""
 
-    def interpret(self, text: str) -> Any: ...
+    goal: np.ndarray
+    recognized: bool
+    reason: str
+    gait: str
+
+
+class GoalEncoder(Protocol):
+    """What the language wrappers and the language protocol need of a text-to-goal encoder.
+
+    ``interpret(text)`` decodes one instruction; ``encode(texts)`` returns goals (len(texts), GOAL_SIZE).
+    """
+
+    def interpret(self, text: str) -> DecodedGoal: ...
 
     def encode(self, texts: Sequence[str]) -> np.ndarray: ...
 
@@ -145,21 +159,21 @@ class LanguageGoalWrapper(gym.Wrapper):
     is False and ``reason`` says why); the robot is never sent off in a random gait.
 
     :param env: an Aliengo env (single).
-    :param encoder: e.g. ``LanguageGoalEncoder.pretrained()``.
+    :param encoder: any :class:`GoalEncoder`, e.g. the pretrained language encoder.
     """
 
     def __init__(self, env: gym.Env, encoder: GoalEncoder) -> None:
         super().__init__(env)
         self.encoder = encoder
         self.instruction: str | None = None
-        self.decoded: Any = None
+        self.decoded: DecodedGoal | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
         instruction = options.pop("instruction", self.instruction)
         if instruction is not None:  # the goal is a reset option, so every wrapper below sees it
-            goal = self._decode(instruction)
-            options.update(command=tuple(goal[:3]), gait=int(np.argmax(goal[3:])))
+            command, gait = split_goal(self._decode(instruction))
+            options.update(command=tuple(command), gait=int(gait))
         observation, info = self.env.reset(seed=seed, options=options)
         return observation, self._info(info)
 
@@ -167,10 +181,10 @@ class LanguageGoalWrapper(gym.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         return observation, reward, terminated, truncated, self._info(info)
 
-    def set_instruction(self, text: str) -> Any:
+    def set_instruction(self, text: str) -> DecodedGoal:
         """Decode ``text`` and make it the goal from the next step on; returns the decoded goal."""
-        goal = self._decode(text)
-        self.env.unwrapped.set_goal(goal[:3], int(np.argmax(goal[3:])))
+        command, gait = split_goal(self._decode(text))
+        self.env.unwrapped.set_goal(command, int(gait))
         return self.decoded
 
     def _decode(self, text: str) -> np.ndarray:

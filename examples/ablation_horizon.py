@@ -1,11 +1,11 @@
-"""State- and action-horizon ablation (the paper's horizon figure): short pretrainings, DDIM-5 evaluation.
+"""History-length and action-horizon ablation (the paper's horizon figure): short pretrainings, DDIM-5 evaluation.
 
     python examples/ablation_horizon.py --steps 5000 --episodes 20        # on the expert dataset
     python examples/ablation_horizon.py --smoke                           # tiny, on the sample data
 
 Two sweeps, one pretraining per setting (the setting To = 30, Ta = 1 is shared):
 
-* state horizon To in ``--state-horizons`` (1, 5, 10, 30, 50) at action horizon Ta = 1;
+* history length To in ``--history-lengths`` (1, 5, 10, 30, 50) at action horizon Ta = 1;
 * action horizon Ta in ``--action-horizons`` (1, 4, 8, 16) at To = 30.
 
 Each policy is evaluated on the velocity protocol with DDIM 5 steps, eta = 0, fixed noise.
@@ -41,7 +41,7 @@ from dmloco_gym.io import atomic_write_json
 class Args:
     dataset: str = PRETRAINED_DATASET
     """Minari dataset to pretrain on"""
-    state_horizons: str = "1,5,10,30,50"
+    history_lengths: str = "1,5,10,30,50"
     """To values of the first sweep (at Ta = 1)"""
     action_horizons: str = "1,4,8,16"
     """Ta values of the second sweep (at To = 30)"""
@@ -67,25 +67,25 @@ def main() -> None:
     args = parse_args(Args, __doc__)
     torch.set_num_threads(1)
     # derived settings, once
-    state_sweep = [(int(h), 1) for h in args.state_horizons.split(",")]
+    history_sweep = [(int(h), 1) for h in args.history_lengths.split(",")]
     action_sweep = [(30, int(a)) for a in args.action_horizons.split(",")]
-    settings = list(dict.fromkeys(state_sweep + action_sweep))  # (30, 1) once
+    settings = list(dict.fromkeys(history_sweep + action_sweep))  # (30, 1) once
     gaits = ("trot",) if args.smoke else tuple(args.gaits.split(","))
     episodes = 1 if args.smoke else args.episodes
     run_root = Path("runs/smoke/ablation_horizon_runs" if args.smoke else args.run_root)
     out = Path(args.out or ("runs/smoke/ablation_horizon" if args.smoke else "examples/results/ablation_horizon"))
 
     results: dict[tuple[int, int], dict[str, float]] = {}
-    for state_horizon, action_horizon in settings:
-        config = pretrain_config(args, state_horizon, action_horizon)
-        run_dir = run_root / f"To{state_horizon}_Ta{action_horizon}"
+    for history_length, action_horizon in settings:
+        config = pretrain_config(args, history_length, action_horizon)
+        run_dir = run_root / f"To{history_length}_Ta{action_horizon}"
         protocol = {"gaits": list(gaits), "episodes_per_gait": episodes, "seed": args.seed, "steps": config.steps}
-        results[(state_horizon, action_horizon)] = cached_result(run_dir, protocol) or evaluate_setting(
+        results[(history_length, action_horizon)] = cached_result(run_dir, protocol) or evaluate_setting(
             config, run_dir, protocol
         )
-        r = results[(state_horizon, action_horizon)]
+        r = results[(history_length, action_horizon)]
         print(
-            f"To={state_horizon} Ta={action_horizon}: success {r['success_pct']:.1f} %, tracking {r['tracking_mse']:.3f}"
+            f"To={history_length} Ta={action_horizon}: success {r['success_pct']:.1f} %, tracking {r['tracking_mse']:.3f}"
         )
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -100,17 +100,17 @@ def main() -> None:
         "load_average_1min": round(os.getloadavg()[0], 2),
         "args": asdict(args),
     }
-    rows = [{"state_horizon": h, "action_horizon": a, **results[(h, a)]} for h, a in settings]
+    rows = [{"history_length": h, "action_horizon": a, **results[(h, a)]} for h, a in settings]
     out.with_suffix(".json").write_text(json.dumps({"rows": rows, **meta}, indent=2) + "\n")
-    out.with_suffix(".md").write_text(markdown(results, state_sweep, action_sweep, meta))
-    plot(results, state_sweep, action_sweep, out.with_suffix(".png"))
+    out.with_suffix(".md").write_text(markdown(results, history_sweep, action_sweep, meta))
+    plot(results, history_sweep, action_sweep, out.with_suffix(".png"))
     print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.png')}")
 
 
 def evaluate_setting(config: PretrainConfig, run_dir: Path, protocol: dict) -> dict[str, float]:
     """Pretrain (or resume) one setting, evaluate it, and cache the result next to its run."""
     policy_path = pretrain(config, run_dir, resume=(run_dir / "checkpoint.pt").exists(), progress=False)
-    policy = DiffusionBatchPolicy(DiffusionPolicy.load(policy_path), deterministic=True)
+    policy = DiffusionBatchPolicy(DiffusionPolicy.load_checkpoint(policy_path), deterministic=True)
     success, tracking = success_and_tracking(
         evaluate_velocity(
             policy, gaits=protocol["gaits"], episodes=protocol["episodes_per_gait"], seed=protocol["seed"]
@@ -132,8 +132,8 @@ def cached_result(run_dir: Path, protocol: dict) -> dict[str, float] | None:
     return {"success_pct": saved["success_pct"], "tracking_mse": saved["tracking_mse"]}
 
 
-def pretrain_config(args: Args, state_horizon: int, action_horizon: int) -> PretrainConfig:
-    common = dict(state_horizon=state_horizon, action_horizon=action_horizon, seed=args.seed)
+def pretrain_config(args: Args, history_length: int, action_horizon: int) -> PretrainConfig:
+    common = dict(history_length=history_length, action_horizon=action_horizon, seed=args.seed)
     if args.smoke:
         return smoke_config(**common)
     return PretrainConfig(
@@ -145,9 +145,9 @@ def pretrain_config(args: Args, state_horizon: int, action_horizon: int) -> Pret
     )
 
 
-def markdown(results: dict, state_sweep: list, action_sweep: list, meta: dict) -> str:
+def markdown(results: dict, history_sweep: list, action_sweep: list, meta: dict) -> str:
     lines = [
-        "# State- and action-horizon ablation",
+        "# History-length and action-horizon ablation",
         "",
         f"Pretrained {meta['steps']} steps on `{meta['dataset']}` per setting; velocity protocol with DDIM-5 "
         f"(eta = 0, fixed noise), {meta['episodes_per_gait']} episodes per gait ({', '.join(meta['gaits'])}), "
@@ -157,7 +157,7 @@ def markdown(results: dict, state_sweep: list, action_sweep: list, meta: dict) -
     if meta["smoke"]:
         lines += ["**Smoke run** (tiny network, 40 steps on the 4-episode sample dataset): not a result.", ""]
     for title, sweep, column in (
-        ("State horizon (Ta = 1)", state_sweep, 0),
+        ("History length (Ta = 1)", history_sweep, 0),
         ("Action horizon (To = 30)", action_sweep, 1),
     ):
         lines += [f"## {title}", "", "| horizon | success % | tracking MSE (m²/s²) |", "|---|---|---|"]
@@ -168,7 +168,7 @@ def markdown(results: dict, state_sweep: list, action_sweep: list, meta: dict) -
     return "\n".join(lines)
 
 
-def plot(results: dict, state_sweep: list, action_sweep: list, path: Path) -> None:
+def plot(results: dict, history_sweep: list, action_sweep: list, path: Path) -> None:
     """Two panels like the paper's: success rate (bars) and tracking MSE (line) against each horizon."""
     import matplotlib
 
@@ -177,7 +177,7 @@ def plot(results: dict, state_sweep: list, action_sweep: list, path: Path) -> No
 
     figure, axes = plt.subplots(1, 2, figsize=(9, 3.5), constrained_layout=True)
     for axis, sweep, column, label in (
-        (axes[0], state_sweep, 0, "state horizon (Ta = 1)"),
+        (axes[0], history_sweep, 0, "history length (Ta = 1)"),
         (axes[1], action_sweep, 1, "action horizon (To = 30)"),
     ):
         ticks = [str(setting[column]) for setting in sweep]

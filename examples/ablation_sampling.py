@@ -77,7 +77,7 @@ def main() -> None:
     episodes = 1 if args.smoke else args.episodes
     out = Path(args.out or ("runs/smoke/ablation_sampling" if args.smoke else "examples/results/ablation_sampling"))
     checkpoint = smoke_checkpoint() if args.smoke else Path(args.checkpoint)
-    policy = DiffusionPolicy.load(checkpoint)
+    policy = DiffusionPolicy.load_checkpoint(checkpoint)
 
     rows = []
     for name, sampler, steps in SAMPLERS:
@@ -116,7 +116,7 @@ def main() -> None:
 
 
 def smoke_checkpoint() -> Path:
-    """A tiny policy pretrained on the sample dataset (state horizon 30), in a temporary directory."""
+    """A tiny policy pretrained on the sample dataset (history length 30), in a temporary directory."""
     run_dir = Path(tempfile.mkdtemp(prefix="dmloco_smoke_"))
     return pretrain(smoke_config(), run_dir, progress=False)
 

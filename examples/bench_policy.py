@@ -3,7 +3,7 @@
     python examples/bench_policy.py [--checkpoint PATH] [--calls 100] [--repeats 5]
 
 Eager PyTorch, float32, one CPU thread (``torch.set_num_threads(1)``), the full-size network
-(~5 M parameters, state horizon 30, action horizon 1), one (30, 42) + (30, 7) history per call
+(~5 M parameters, history length 30, action horizon 1), one (30, 42) + (30, 7) history per call
 through SB3's ``policy.predict(obs, deterministic=True)``, so the figure includes the observation
 conversion, the encoder and five UNet evaluations. Without a checkpoint a freshly initialised
 network of the same size is timed (the weights do not change the work). The issue's target is
@@ -45,7 +45,9 @@ def main() -> None:
     args = parse_args(Args, __doc__)
     torch.set_num_threads(1)
     path = Path(args.checkpoint)
-    policy = DiffusionPolicy.load(path) if path.exists() else DiffusionPolicy.build(ObservationLayout()).eval()
+    policy = (
+        DiffusionPolicy.load_checkpoint(path) if path.exists() else DiffusionPolicy.build(ObservationLayout()).eval()
+    )
     policy.set_sampler(SamplerConfig(args.sampler, args.steps, 0.0))
     timing = time_per_action(policy, args.calls, args.repeats)
     result = {

@@ -5,9 +5,9 @@
 
 Writes ``examples/results/expert_<gait>.json``, ``examples/results/expert_<gait>_gait.png`` (3 s at
 0.5 m/s forward) and ``examples/results/experts.md`` (the table next to the issue's bars), and
-records each evaluation in ``dmloco_algos/assets/experts/manifest.json``. With ``--seed N`` other
-than 0 the JSON and table are ``expert_<gait>_seedN.json`` and ``experts_seedN.md``, and the
-manifest keeps its seed-0 evaluation.
+records each evaluation in the artifact manifest (``dmloco_algos/assets/manifest.json``, entry
+``expert-<gait>``). With ``--seed N`` other than 0 the JSON and table are ``expert_<gait>_seedN.json``
+and ``experts_seedN.md``, and the manifest keeps its seed-0 evaluation.
 """
 
 from __future__ import annotations
@@ -21,10 +21,11 @@ import numpy as np
 import torch
 
 import dmloco_gym  # noqa: F401
-from dmloco_algos.experts import residual as experts
+from dmloco_algos.common.manifest import artifact_entry, update_artifact
+from dmloco_algos.experts.policy import load_expert
+from dmloco_algos.experts.shipping import artifact_name, ship_expert
 from dmloco_gym.evaluation import evaluate_velocity
 from dmloco_gym.gaits import GAITS
-from dmloco_gym.io import atomic_write_json
 from dmloco_gym.plots import plot_contact_diagram
 
 BARS = {"trot": (0.98, 0.14), "bound": (0.98, 0.11), "pace": (0.98, 0.16), "pronk": (0.98, 0.27)}
@@ -51,7 +52,9 @@ def gait_diagram(policy, gait: str, path: Path) -> None:
     """One 3 s episode at 0.5 m/s forward, drawn as a contact diagram."""
     import gymnasium as gym
 
-    env = gym.make(f"DMLoco-{gait.capitalize()}-v0", privileged_obs=True)
+    from dmloco_gym.registration import env_id
+
+    env = gym.make(env_id(gait), privileged_obs=True)
     observation, _ = env.reset(seed=0, options={"command": (0.5, 0.0, 0.0)})
     contacts, desired = [], []
     for _ in range(150):
@@ -82,19 +85,19 @@ def main() -> None:
     ]
     for gait in args.gaits:
         if args.ship:
-            experts.ship_expert(gait, Path(args.runs) / gait)
-        policy = experts.load_expert(gait)
+            ship_expert(gait, Path(args.runs) / gait)
+        policy = load_expert(gait)
         result = evaluate_velocity(policy, gaits=[gait], episodes=args.episodes, seed=args.seed)
         result.update(policy=f"expert-{gait}", episodes=args.episodes, args=asdict(args))
         (out / f"expert_{gait}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
         if not args.seed:
             gait_diagram(policy, gait, out / f"expert_{gait}_gait.png")
             _record(gait, result)
-        m, entry = result["per_gait"][gait], experts._manifest_entry(gait)
+        m, entry = result["per_gait"][gait], artifact_entry(artifact_name(gait))
         success_bar, mse_bar = BARS[gait]
         rows.append(
             f"| {gait} | {100 * m['success_rate']:.0f} (≥ {100 * success_bar:.0f}) | {m['tracking_mse']:.3f} (≤ {mse_bar}) | "
-            f"{m['yaw_mse']:.3f} | {m['gait_accuracy']:.3f} | {entry['timesteps'] / 1e6:.1f} M | {entry['wall_time_s'] / 60:.0f} min |"
+            f"{m['yaw_mse']:.3f} | {m['gait_accuracy']:.3f} | {entry['steps'] / 1e6:.1f} M | {entry['wall_time_s'] / 60:.0f} min |"
         )
         print(rows[-1], flush=True)
     (out / f"experts{suffix}.md").write_text(
@@ -104,9 +107,8 @@ def main() -> None:
 
 
 def _record(gait: str, result: dict) -> None:
-    manifest = json.loads(experts.MANIFEST.read_text())
-    manifest[gait]["evaluation"] = {"seed": result["seed"], "episodes": result["episodes"], **result["per_gait"][gait]}
-    atomic_write_json(experts.MANIFEST, manifest)
+    evaluation = {"seed": result["seed"], "episodes": result["episodes"], **result["per_gait"][gait]}
+    update_artifact(artifact_name(gait), evaluation=evaluation)
 
 
 if __name__ == "__main__":

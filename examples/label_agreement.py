@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-import dmloco_gym  # noqa: F401  (points Minari at datasets/)
-from dmloco_algos.data.collection import DAGGER_DATASET, DART_DATASET, load
+import dmloco_gym  # noqa: F401  (in a checkout, points Minari at its datasets/)
+from dmloco_algos.data.minari_io import DAGGER_DATASET, DART_DATASET, load
 from dmloco_algos.diffusion.experiments import parse_args
 
 

@@ -5,7 +5,7 @@
 The test split measures generalization to unseen sentence frames and number/unit pairings, but
 every sentence in it still comes from our generator. These 24 instructions were written by a
 person, in the plain style a user types; the expected goals follow the documented conventions
-(the vague-speed table of ``datasets/instructions/README.md``, speeds clamped to the command
+(the vague-speed table of ``dmloco_gym/language/data/README.md``, speeds clamped to the command
 ranges, 0.5 for an axis that moves without a stated speed, "walk" is a trot). This is a check
 the reader can extend, not a bar. Writes ``examples/results/language_handwritten.md``.
 """
@@ -21,7 +21,7 @@ os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from dmloco_algos.language.encoder import LanguageGoalEncoder  # noqa: E402
+from dmloco_algos.language import LanguageGoalEncoder  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "language_handwritten.md"
 TOLERANCE = 0.1

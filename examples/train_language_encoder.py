@@ -1,11 +1,13 @@
-"""Train the language goal encoder and report it on the val and test splits.
+"""Train the language goal encoder beside its ablations and write the report.
 
-    python examples/train_language_encoder.py                # full model, writes the asset
+    python examples/train_language_encoder.py                # shipped model + ablations, writes the asset
     python examples/train_language_encoder.py --epochs 20 --out-path /tmp/enc.pt --ablations ''
 
-Writes ``examples/results/language_encoder.{md,json}`` and the weights (default
-``dmloco_algos/assets/language_encoder.pt``). ``--ablations`` trains extra heads
-for comparison (default: the paper's sentence-embedding MLP) and reports them beside.
+``dmloco train-language`` trains one encoder; this script trains the shipped configuration and
+the ablations (``--ablations``, default the paper's sentence-embedding MLP) with the same
+function, and writes ``examples/results/language_encoder.{md,json}`` and the weights (default
+``dmloco_algos/assets/language_encoder.pt``). Another corpus: write it with
+``dmloco corpus --out DIR --seed S`` and pass ``--corpus-dir DIR``.
 """
 
 from __future__ import annotations
@@ -20,17 +22,18 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
-import torch  # noqa: E402
-
-from dmloco_algos.language.encoder import (  # noqa: E402
+from dmloco_algos.common.config_cli import add_config_arguments, config_from_args  # noqa: E402
+from dmloco_algos.language import (  # noqa: E402
     CLASSES,
     PRETRAINED_PATH,
     EncoderConfig,
+    EncoderTrainConfig,
     LanguageGoalEncoder,
+    configure_cpu,
     train_language_encoder,
 )
 from dmloco_gym.gaits import GAITS  # noqa: E402
-from dmloco_gym.language.corpus import DATASET_DIR, write_corpus  # noqa: E402
+from dmloco_gym.language import CORPUS_DIR  # noqa: E402
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 ABLATIONS: dict[str, tuple[str, dict]] = {
@@ -41,55 +44,38 @@ ABLATIONS: dict[str, tuple[str, dict]] = {
 SHIPPED_LABEL = "token readout + number reader (shipped)"
 
 
-@dataclass
+@dataclass(frozen=True)
 class Args:
-    corpus_dir: str = str(DATASET_DIR)
-    """folder with {train,val,test}.jsonl and distractors_*.jsonl"""
-    regenerate_corpus: bool = False
-    """rewrite the corpus in corpus_dir from corpus_seed before training"""
-    corpus_seed: int = 0
-    """seed of the corpus generator (only with --regenerate-corpus)"""
+    """What this script adds to :class:`EncoderTrainConfig` and the ``hidden``/``window`` of :class:`EncoderConfig`.
+
+    :param corpus_dir: folder with {train,val,test}.jsonl and distractors_*.jsonl (``dmloco corpus``).
+    :param out_path: where the trained encoder is saved.
+    :param results_dir: where language_encoder.md and language_encoder.json go.
+    :param ablations: comma-separated extra heads to train and report beside the shipped one:
+        "sentence" (the paper's MLP on the pooled sentence embedding), "tokens_no_numbers" (token
+        readout without the number reader); "" for none.
+    :param threads: torch CPU threads.
+    """
+
+    corpus_dir: str = str(CORPUS_DIR)
     out_path: str = str(PRETRAINED_PATH)
-    """where the trained encoder is saved"""
     results_dir: str = str(RESULTS_DIR)
-    """where language_encoder.md and language_encoder.json go"""
-    seed: int = 0
-    """seed of initialisation and minibatch order"""
-    epochs: int = 75
-    """passes over the train split (4,800 instructions and 1,200 distractors)"""
-    batch_size: int = 128
-    """minibatch size"""
-    learning_rate: float = 2e-3
-    """Adam step size"""
-    weight_decay: float = 1e-4
-    """Adam L2 penalty"""
-    velocity_weight: float = 10.0
-    """weight of the velocity MSE in the alignment loss"""
-    gait_weight: float = 1.0
-    """weight of the gait cross-entropy in the alignment loss"""
-    hidden: int = EncoderConfig.hidden
-    """hidden width of the MLPs"""
-    window: int = EncoderConfig.window
-    """word pieces either side seen by each layer of the window MLP"""
     ablations: str = "sentence"
-    """comma-separated extra heads to train and report beside the shipped one: "sentence" (the
-    paper's MLP on the pooled sentence embedding), "tokens_no_numbers" (token readout without
-    the number reader); "" for none"""
     threads: int = 1
-    """torch CPU threads"""
 
 
-def parse_args() -> Args:
-    """Command-line flags from the fields of :class:`Args` (``--epochs 50``, ``--no-regenerate-corpus``)."""
+def parse_args() -> tuple[Args, EncoderTrainConfig, EncoderConfig]:
+    """The script's arguments, the training settings and the shipped head's architecture, from the flags."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in (bool, "bool"):
-            parser.add_argument(flag, default=f.default, action=argparse.BooleanOptionalAction)
-        else:
-            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
-            parser.add_argument(flag, type=kind, default=f.default, help=f"default: {f.default}")
-    return Args(**vars(parser.parse_args()))
+    add_config_arguments(parser, Args)
+    add_config_arguments(parser, EncoderTrainConfig)
+    add_config_arguments(parser, EncoderConfig, only=("hidden", "window"))
+    namespace = parser.parse_args()
+    return (
+        config_from_args(Args, namespace),
+        config_from_args(EncoderTrainConfig, namespace),
+        config_from_args(EncoderConfig, namespace),
+    )
 
 
 def _percent(value: float) -> str:
@@ -119,7 +105,7 @@ def _summary_rows(name: str, metrics: dict) -> list[str]:
     return rows
 
 
-def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Path, Path]:
+def write_report(args: Args, training: EncoderTrainConfig, full: dict, ablations: dict[str, dict]) -> tuple[Path, Path]:
     """Write the Markdown and JSON results; return their paths."""
     results_dir = Path(args.results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
@@ -134,9 +120,9 @@ def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Pa
         "# Language goal encoder",
         "",
         "Generated by `python examples/train_language_encoder.py` "
-        f"(seed {args.seed}, {args.epochs} epochs, {full['n_parameters']} head parameters, "
+        f"(seed {training.seed}, {training.epochs} epochs, {full['n_parameters']} head parameters, "
         f"{full['train_seconds']:.0f} s of head training on {args.threads} CPU thread(s)). Corpus: "
-        "`datasets/instructions` (test and val use sentence frames and number/unit pairings never "
+        "`dmloco_gym/language/data` (test and val use sentence frames and number/unit pairings never "
         "seen in training). MAE is over all instructions of the split, in m/s and rad/s; a not "
         "recognized instruction counts with the STOP goal's zero velocity and as class `none`.",
         "",
@@ -161,7 +147,7 @@ def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Pa
     markdown = results_dir / "language_encoder.md"
     markdown.write_text("\n".join(lines), encoding="utf-8")
     payload = {
-        "args": dataclasses.asdict(args),
+        "args": {**dataclasses.asdict(args), **dataclasses.asdict(training)},
         "gaits": list(GAITS),
         "full": {k: v for k, v in full.items() if k != "history"},
         "ablations": {name: {k: v for k, v in m.items() if k != "history"} for name, m in ablations.items()},
@@ -173,26 +159,17 @@ def write_report(args: Args, full: dict, ablations: dict[str, dict]) -> tuple[Pa
 
 
 def main() -> None:
-    args = parse_args()
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)  # subnormal gradients late in training slow CPU epochs ~3x
-    if args.regenerate_corpus:
-        write_corpus(args.corpus_dir, seed=args.corpus_seed)
-    training = dict(
-        corpus_dir=args.corpus_dir, seed=args.seed, epochs=args.epochs, batch_size=args.batch_size,
-        learning_rate=args.learning_rate, weight_decay=args.weight_decay,
-        velocity_weight=args.velocity_weight, gait_weight=args.gait_weight, progress=True,
-    )  # fmt: skip
-    full = train_language_encoder(
-        out_path=args.out_path, config=EncoderConfig(hidden=args.hidden, window=args.window), **training
-    )
+    args, training, shipped = parse_args()
+    configure_cpu(args.threads)
+    common = {"corpus_dir": args.corpus_dir, "training": training, "progress": True}
+    full = train_language_encoder(out_path=args.out_path, config=shipped, **common)
     ablations = {}
     for name in filter(None, (a.strip() for a in args.ablations.split(","))):
         if name not in ABLATIONS:
             raise ValueError(f"unknown ablation {name!r}; expected some of {list(ABLATIONS)}")
-        config = EncoderConfig(hidden=args.hidden, window=args.window, **ABLATIONS[name][1])
-        ablations[name] = train_language_encoder(out_path=None, config=config, **training)
-    markdown, json_path = write_report(args, full, ablations)
+        config = dataclasses.replace(shipped, **ABLATIONS[name][1])
+        ablations[name] = train_language_encoder(config=config, **common)
+    markdown, json_path = write_report(args, training, full, ablations)
     print(markdown.read_text(encoding="utf-8"))
     print(f"wrote {args.out_path}, {markdown}, {json_path}")
     encoder = LanguageGoalEncoder.load(args.out_path)

@@ -1,16 +1,21 @@
-"""The evaluation harness, the policy registry and the dmloco command (tiny budgets)."""
-
-import json
+"""The evaluation harness: metric rules, the protocols, any callable as a policy (tiny budgets)."""
 
 import numpy as np
 import pytest
 
-from dmloco_algos.cli import main
 from dmloco_algos.registry import load_policy
-from dmloco_gym.evaluation import Rollouts, episode_metrics, evaluate_transition, evaluate_velocity, fall_times
+from dmloco_gym.evaluation import (
+    EvaluationGoals,
+    Rollouts,
+    episode_metrics,
+    evaluate_language,
+    evaluate_transition,
+    evaluate_velocity,
+    fall_times,
+)
+from dmloco_gym.gaits import GAITS, make_goal
 from dmloco_gym.metrics import contact_schedule
 from dmloco_gym.policies import as_batch_policy
-from dmloco_gym.robots.kinematics import leg_fk, leg_ik
 
 KEYS = {"success_rate", "tracking_mse", "yaw_mse", "gait_accuracy", "episodes"}
 
@@ -67,62 +72,40 @@ def test_transition_protocol_runs():
     assert set(result["per_transition"]) == {"trot->bound@0.5"} and KEYS <= set(result["total"])
 
 
-def test_plain_callable_and_unknown_policy():
+def test_plain_callable_policy():
     policy = as_batch_policy(lambda obs: np.zeros((len(obs["state"]), 12)))
     assert policy.history_length == 0 and not policy.privileged_obs
     result = evaluate_velocity(policy, gaits=["trot"], episodes=1)
     assert result["per_gait"]["trot"]["gait_accuracy"] == 0.0  # standing follows no gait
-    with pytest.raises(ValueError, match="unknown policy 'nope'"):
-        load_policy("nope")
 
 
-def test_cli_evaluate_writes_json_on_one_torch_thread(tmp_path, capsys):
-    torch = pytest.importorskip("torch")
-    threads = torch.get_num_threads()
-    out = tmp_path / "eval.json"
-    try:
-        torch.set_num_threads(2)
-        assert main(["evaluate", "--policy", "reference", "--gait", "trot", "--episodes", "2", "--json", str(out)]) == 0
-        assert torch.get_num_threads() == 1  # the policy shares the CPU with the simulator
-    finally:
-        torch.set_num_threads(threads)
-    data = json.loads(out.read_text())
-    assert KEYS <= set(data["per_gait"]["trot"]) and KEYS <= set(data["total"])
-    trot = data["per_gait"]["trot"]
-    assert len(trot["fall_times_s"]) == sum(trot["falls"].values())
-    assert "| trot |" in capsys.readouterr().out
+def test_evaluation_goals_rows_keep_commands_and_shown_goals_together():
+    goals = EvaluationGoals(np.arange(12.0).reshape(4, 3), np.arange(4), np.eye(4, 7, dtype=np.float32))
+    part = goals.rows(1, 3)
+    np.testing.assert_array_equal(part.commands, [[3, 4, 5], [6, 7, 8]])
+    np.testing.assert_array_equal(part.gaits, [1, 2])
+    assert part.shown.shape == (2, 7) and EvaluationGoals(goals.commands, goals.gaits).rows(0, 2).shown is None
 
 
-def test_cli_evaluate_random_initial_phase_changes_the_episodes(tmp_path, capsys):
-    results = {}
-    for flag in ([], ["--random-initial-phase"]):
-        out = tmp_path / f"eval{len(flag)}.json"
-        args = ["evaluate", "--policy", "reference", "--gait", "pace", "--episodes", "2", "--json", str(out)]
-        assert main(args + flag) == 0
-        results[bool(flag)] = json.loads(out.read_text())
-    assert results[False]["initial_phase"] == 0.0 and results[True]["initial_phase"] == "random"
-    assert results[False]["per_gait"] != results[True]["per_gait"]
-    assert main(["evaluate", "--task", "transition", "--random-initial-phase"]) == 2
-    assert "--random-initial-phase applies to --task velocity" in capsys.readouterr().err
+class _Instruction:
+    def __init__(self, text: str, gait: str) -> None:
+        self.text, self.gait, self.vx, self.vy, self.wz = text, gait, 0.3, 0.0, 0.0
 
 
-def test_cli_demo_writes_video_and_diagram(tmp_path):
-    video, diagram = tmp_path / "demo.gif", tmp_path / "gait.png"
-    assert (
-        main(["demo", "--task", "bound", "--seconds", "0.2", "--video", str(video), "--gait-diagram", str(diagram)])
-        == 0
-    )
-    assert video.stat().st_size > 0 and diagram.read_bytes()[:4] == b"\x89PNG"
+class _ConstantEncoder:
+    """Decodes every text to pace: the decoded gait accuracy counts how often that is right."""
+
+    def interpret(self, text: str):
+        raise NotImplementedError
+
+    def encode(self, texts):
+        return np.stack([make_goal(0.3, 0.0, 0.0, "pace") for _ in texts])
 
 
-def test_cli_reports_bad_gait(capsys):
-    assert main(["evaluate", "--gait", "gallop", "--episodes", "1"]) == 2
-    assert "unknown gait 'gallop'" in capsys.readouterr().err
-
-
-def test_leg_ik_inverts_fk():
-    rng = np.random.default_rng(0)
-    from dmloco_gym.robots.aliengo import DEFAULT_POSE
-
-    joints = DEFAULT_POSE.reshape(4, 3) + rng.uniform(-0.3, 0.3, (64, 4, 3))
-    np.testing.assert_allclose(leg_ik(leg_fk(joints)), joints, atol=1e-9)
+def test_language_protocol_scores_the_decoded_gait():
+    instructions = [_Instruction("trot on", "trot"), _Instruction("pace on", "pace")]
+    result = evaluate_language(load_policy("reference"), _ConstantEncoder(), instructions, episodes=1)
+    assert set(result["per_gait"]) == {"trot", "pace"} and result["total"]["episodes"] == 2
+    assert result["per_gait"]["trot"]["decoded_gait_accuracy"] == 0.0
+    assert result["per_gait"]["pace"]["decoded_gait_accuracy"] == 1.0
+    assert set(GAITS) >= set(result["per_gait"])

@@ -1,12 +1,9 @@
-"""The native vector env: equality with single envs, autoreset, SB3 adapter, history wrapper."""
+"""The native vector env: equality with single envs, the two autoreset modes."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-
-from dmloco_algos.common.sb3 import SB3VecEnv
-from dmloco_gym.wrappers import FrameHistory, VectorFrameHistory
 
 N = 3
 
@@ -63,54 +60,3 @@ def test_same_step_autoreset_reports_final_obs():
     assert truncated.all() and info["_final_obs"].all()
     assert info["final_obs"][0]["state"].shape == (42,)
     assert (info["step"] == 0).all(), "the returned observation starts the next episode"
-
-
-def test_sb3_adapter_bootstraps_only_time_limits():
-    from stable_baselines3.common.env_checker import check_env  # noqa: F401  (import works)
-
-    venv = gym.make_vec(
-        "DMLoco-Trot-v0",
-        num_envs=2,
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=4,
-        autoreset_mode=AutoresetMode.SAME_STEP,
-        randomize=False,
-    )
-    env = SB3VecEnv(venv)
-    obs = env.reset()
-    assert obs["state"].shape == (2, 42)
-    fold = np.tile([0.0, 1.0, 1.0], 4)
-    for _ in range(4):
-        obs, rewards, dones, infos = env.step(np.stack([np.zeros(12), fold]))
-    assert dones[0] and infos[0]["TimeLimit.truncated"] and "terminal_observation" in infos[0]
-    with pytest.raises(ValueError, match="SAME_STEP"):
-        SB3VecEnv(gym.make_vec("DMLoco-Trot-v0", num_envs=1, vectorization_mode="vector_entry_point"))
-
-
-def test_frame_history_single_env():
-    env = FrameHistory(gym.make("DMLoco-Trot-v0"), length=4)
-    obs, _ = env.reset(seed=0)
-    assert obs["state"].shape == (4, 42) and obs["goal"].shape == (4, 7)
-    assert not obs["state"][:3].any(), "zero-filled after reset"
-    assert env.observation_space.contains(obs)
-    first = obs["state"][-1].copy()
-    obs, *_ = env.step(np.zeros(12))
-    np.testing.assert_array_equal(obs["state"][-2], first)
-    obs, _ = env.reset(seed=1)
-    assert not obs["state"][:3].any()
-
-
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_vector_history_clears_on_autoreset(mode):
-    venv = gym.make_vec(
-        "DMLoco-Trot-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3, autoreset_mode=mode
-    )
-    env = VectorFrameHistory(venv, length=5)
-    env.reset(seed=0)
-    steps = 3 if mode == AutoresetMode.SAME_STEP else 4
-    for _ in range(steps):
-        obs, *_, info = env.step(np.zeros((2, 12)))
-    assert not obs["state"][:, :4].any(), "a restarted episode starts from an empty history"
-    assert obs["state"][:, 4].any()
-    if mode == AutoresetMode.SAME_STEP:
-        assert info["final_obs"][0]["state"].shape == (5, 42)

@@ -77,7 +77,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from dmloco_algos.registry import load_policy
     from dmloco_gym.evaluation import evaluate_language, evaluate_transition, evaluate_velocity, format_table
     from dmloco_gym.gaits import GAITS, gait_index
-    from dmloco_gym.language.corpus import load_corpus
+    from dmloco_gym.language import load_corpus
     from dmloco_gym.registration import EPISODE_STEPS
     from dmloco_gym.tasks import TRANSITION_PAIRS, TRANSITION_SPEEDS
 

@@ -1,42 +1,61 @@
-"""``dmloco collect``: the Minari datasets (clean, DART, DAgger, the test sample)."""
+"""``dmloco collect``: the Minari datasets (clean, DART, DAgger, the test sample).
+
+Flags map onto one :class:`~dmloco_algos.data.spec.CollectionSpec` (:func:`spec_from_args`); a
+combination the collection cannot honour is refused before anything runs (:func:`refusals`).
+"""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-from dmloco_algos.data.collection import SAMPLE_DATASET as SAMPLE_ID
+import numpy as np
+
+from dmloco_algos.common.config_cli import add_config_arguments
+from dmloco_algos.data.minari_io import DAGGER_DATASET, DART_DATASET, SAMPLE_DATASET
+from dmloco_algos.data.spec import MULTIGAIT, CollectionSpec
 from dmloco_gym.gaits import GAITS
+
+DEFAULT_EPISODES_PER_GAIT: int = 75
+"""Kept episodes per gait without ``--episodes-per-gait`` (75 x 4 = 300)."""
+SAMPLE_SPEC: dict[str, Any] = dict(
+    episodes_per_gait=1, steps=100, keep_gait_accuracy=0.0, per_gait=False, names={MULTIGAIT: SAMPLE_DATASET}
+)
+"""``--sample``: short episodes, no quality filter: a fixture for tests, not training data."""
+EXPERT_ALGORITHM: str = "DMLoco-Gym gait experts (PPO residual on the reference controller)"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``collect``."""
-    collect = subparsers.add_parser("collect", help="build the Minari expert datasets under datasets/")
+    collect = subparsers.add_parser(
+        "collect",
+        help="build the Minari expert datasets (under MINARI_DATASETS_PATH; in a checkout, its datasets/)",
+    )
     collect.add_argument("--gait", action="append", choices=GAITS, help="gaits to collect (default all four)")
-    collect.add_argument("--episodes-per-gait", type=int, default=75, help="kept episodes per gait (75 x 4 = 300)")
     collect.add_argument("--policy", default="expert", help="'expert' (expert-<gait> for each gait) or a policy name")
-    collect.add_argument("--seed", type=int, default=0)
-    collect.add_argument(
-        "--sample", action="store_true", help=f"the small committed test dataset {SAMPLE_ID}: 1 episode of 2 s per gait"
+    add_config_arguments(
+        collect,
+        CollectionSpec,
+        only=("episodes_per_gait", "seed", "action_noise", "align_phase"),
+        help={
+            "episodes_per_gait": f"kept episodes per gait (default {DEFAULT_EPISODES_PER_GAIT}: "
+            f"{DEFAULT_EPISODES_PER_GAIT} x 4 = {4 * DEFAULT_EPISODES_PER_GAIT}; not with --sample)",
+            "action_noise": "execute expert action + N(0, SIGMA^2), keep the expert's label in infos (DART); "
+            f"writes only {DART_DATASET}; not with --driver",
+            "align_phase": "with --driver: --no-align-phase labels on the env's gait clock instead of the driver's "
+            "phase (the labels then disagree with the driver; see the README's DAgger section)",
+        },
+        metavar={"action_noise": "SIGMA", "episodes_per_gait": "N"},
     )
     collect.add_argument(
-        "--action-noise",
-        type=float,
-        default=0.0,
-        metavar="SIGMA",
-        help="execute expert action + N(0, SIGMA^2), keep the expert's label in infos (DART); writes only "
-        "dmloco/aliengo-multigait-dart-v0",
+        "--sample",
+        action="store_true",
+        help=f"the small committed test dataset {SAMPLE_DATASET}: 1 episode of 2 s per gait",
     )
     collect.add_argument(
         "--driver",
         metavar="POLICY",
-        help="a policy (name or .pt path) that acts while the experts label (DAgger); writes only "
-        "dmloco/aliengo-multigait-dagger-v0",
-    )
-    collect.add_argument(
-        "--no-align-phase",
-        action="store_true",
-        help="with --driver: label on the env's gait clock instead of the driver's phase (the labels then "
-        "disagree with the driver; see the README's DAgger section)",
+        help=f"a policy (name or .pt path) that acts while the experts label (DAgger); writes only {DAGGER_DATASET}",
     )
     collect.add_argument(
         "--random-initial-phase",
@@ -51,42 +70,77 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     collect.set_defaults(run=run_collect)
 
 
+def refusals(args: argparse.Namespace) -> list[str]:
+    """What in ``args`` ``dmloco collect`` cannot honour, one sentence per conflict (empty: none)."""
+    out = []
+    if not np.isfinite(args.action_noise) or args.action_noise < 0:
+        out.append(f"--action-noise {args.action_noise} must be a finite number >= 0")
+    if args.sample:
+        ignored = [
+            flag
+            for flag, given in (
+                ("--action-noise", args.action_noise != 0),
+                ("--driver", args.driver is not None),
+                ("--no-align-phase", not args.align_phase),
+                ("--episodes-per-gait", args.episodes_per_gait is not None),
+            )
+            if given
+        ]
+        if ignored:
+            out.append(
+                f"--sample collects the fixed test fixture (1 clean episode of 2 s per gait); it cannot honour "
+                f"{', '.join(ignored)}"
+            )
+        return out
+    if args.driver is not None and args.action_noise:
+        out.append("--action-noise with --driver: DART noise on a driver's actions is not supported")
+    if args.driver is None and not args.align_phase:
+        out.append("--no-align-phase needs --driver (the experts act on their own clock without one)")
+    return out
+
+
+def spec_from_args(args: argparse.Namespace, driver: Any = None) -> CollectionSpec:
+    """The collection ``args`` ask for (``driver``: the loaded ``--driver`` policy)."""
+    if args.sample:
+        fields: dict[str, Any] = dict(SAMPLE_SPEC)
+    elif driver is not None:
+        fields = dict(
+            names={MULTIGAIT: DAGGER_DATASET},
+            per_gait=False,
+            driver=driver,
+            driver_name=args.driver,
+            align_phase=args.align_phase,
+        )
+    elif args.action_noise:
+        fields = dict(names={MULTIGAIT: DART_DATASET}, per_gait=False, action_noise=args.action_noise)
+    else:
+        fields = {}
+    fields.setdefault("episodes_per_gait", args.episodes_per_gait or DEFAULT_EPISODES_PER_GAIT)
+    if args.dataset_id:
+        fields.update(names={MULTIGAIT: args.dataset_id}, per_gait=False)
+    if args.random_initial_phase:
+        fields["env_options"] = {"initial_phase": None}
+    return CollectionSpec(seed=args.seed, **fields)
+
+
 def run_collect(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from dmloco_algos.data.collection import DAGGER_DATASET, DART_DATASET, collect
+    from dmloco_algos.data.collection import collect
+    from dmloco_algos.data.minari_io import datasets_root
     from dmloco_algos.registry import load_policy
 
+    refused = refusals(args)
+    if refused:
+        raise ValueError("; ".join(refused))
+    spec = spec_from_args(args, load_policy(args.driver) if args.driver and not args.sample else None)
     gaits = args.gait or list(GAITS)
     policies = {gait: load_policy(f"expert-{gait}" if args.policy == "expert" else args.policy) for gait in gaits}
-    algorithm = (
-        "DMLoco-Gym gait experts (PPO residual on the reference controller)" if args.policy == "expert" else args.policy
-    )
-    kwargs = {}
-    if args.action_noise:
-        kwargs = dict(names={"multigait": DART_DATASET}, per_gait=False, action_noise=args.action_noise)
-    if args.driver:
-        kwargs.update(
-            names={"multigait": DAGGER_DATASET},
-            per_gait=False,
-            driver=load_policy(args.driver),
-            driver_name=args.driver,
-            align_phase=not args.no_align_phase,
-        )
-        if not args.no_align_phase:
-            algorithm += ", re-phased to the driver's gait phase"
-    if args.sample:  # short episodes, no quality filter: a fixture for tests, not training data
-        kwargs = dict(names={"multigait": SAMPLE_ID}, steps=100, keep_gait_accuracy=0.0, per_gait=False)
-    if args.dataset_id:
-        from minari.dataset.minari_dataset import parse_dataset_id
-
-        parse_dataset_id(args.dataset_id)  # a malformed id fails now, not after the collection
-        kwargs.update(names={"multigait": args.dataset_id}, per_gait=False)
-    if args.random_initial_phase:
-        kwargs["env_options"] = {"initial_phase": None}
-    episodes = 1 if args.sample else args.episodes_per_gait
+    algorithm = EXPERT_ALGORITHM if args.policy == "expert" else args.policy
+    if spec.driven and spec.align_phase:
+        algorithm += ", re-phased to the driver's gait phase"
     with tqdm(desc="collect", unit="episode") as bar:
-        datasets = collect(policies, episodes, args.seed, algorithm, progress=bar.update, **kwargs)
+        datasets = collect(policies, spec, algorithm, progress=bar.update)
     for name, dataset in datasets.items():
-        print(f"{name}: {dataset.total_episodes} episodes, {dataset.total_steps} steps")
+        print(f"{name}: {dataset.total_episodes} episodes, {dataset.total_steps} steps, under {datasets_root()}")
     return 0

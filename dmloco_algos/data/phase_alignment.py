@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dmloco_gym import gaits
-from dmloco_gym.envs.core import PRIVILEGED_SLICES
+from dmloco_gym.envs.observation import PRIVILEGED_SLICES, decode_phase, encode_phase
 from dmloco_gym.policies import BatchPolicy
 from dmloco_gym.robots.aliengo import CONTROL_DT
 
@@ -47,10 +47,6 @@ class PhaseAlignedExpert:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.search) and self.search >= 0) or self.candidates < 1:
             raise ValueError(f"search={self.search} must be >= 0 and candidates={self.candidates} >= 1")
-        table = [gaits.GAIT_TABLE[name] for name in gaits.GAITS]
-        self._offsets = np.array([g.offsets for g in table])
-        self._frequency = np.array([g.frequency for g in table])
-        self._duty = np.array([g.duty for g in table])
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Forget the phase estimates of the robots in ``mask`` (all if ``None``): on their next
@@ -72,12 +68,14 @@ class PhaseAlignedExpert:
         :param executed: the actions (N, 12) the driver takes on these frames; ``None`` labels at the
             predicted phase without searching (e.g. an episode's final frame).
         """
-        gait = np.argmax(observation["goal"][:, 3:], axis=1)
+        _, gait = gaits.split_goal(observation["goal"])
         clock = self._clock_phase(observation["privileged"], gait)
         if self._phase is None:
             predicted, self._restart = clock, np.zeros(len(gait), dtype=bool)
         else:
-            predicted = np.where(self._restart, clock, np.mod(self._phase + self._frequency[gait] * CONTROL_DT, 1.0))
+            predicted = np.where(
+                self._restart, clock, np.mod(self._phase + gaits.GAIT_FREQUENCY[gait] * CONTROL_DT, 1.0)
+            )
             self._restart[:] = False
         shifts = np.linspace(-self.search, self.search, self.candidates) if executed is not None else np.zeros(1)
         trial = np.mod(predicted[:, None] + shifts[None], 1.0)  # (N, K)
@@ -94,8 +92,8 @@ class PhaseAlignedExpert:
     def _clock_phase(self, privileged: np.ndarray, gait: np.ndarray) -> np.ndarray:
         """The env's global clock phase, read from the first foot's phase and its gait offset."""
         sin, cos = privileged[:, PRIVILEGED_SLICES["phase_sin"]], privileged[:, PRIVILEGED_SLICES["phase_cos"]]
-        foot = np.mod(np.arctan2(sin[:, 0], cos[:, 0]) / (2 * np.pi), 1.0)
-        return np.mod(foot - self._offsets[gait, 0], 1.0)
+        foot = decode_phase(sin[:, 0], cos[:, 0])
+        return np.mod(foot - gaits.GAIT_OFFSETS[gait, 0], 1.0)
 
     def _at_phase(self, observation: dict[str, np.ndarray], phase: np.ndarray, gait: np.ndarray) -> dict:
         """Each robot's frame repeated once per trial phase, its clock features rewritten at ``phase``.
@@ -104,13 +102,13 @@ class PhaseAlignedExpert:
         """
         copies = len(phase) // len(observation["goal"])
         out = {key: np.repeat(value, copies, axis=0) for key, value in observation.items()}
-        foot_phase = np.mod(phase[:, None] + self._offsets[gait], 1.0)
+        foot_phase = np.mod(phase[:, None] + gaits.GAIT_OFFSETS[gait], 1.0)
         privileged = out["privileged"].copy()
-        angle = 2 * np.pi * foot_phase
-        privileged[:, PRIVILEGED_SLICES["phase_sin"]] = np.sin(angle)
-        privileged[:, PRIVILEGED_SLICES["phase_cos"]] = np.cos(angle)
+        phase_sin, phase_cos = encode_phase(foot_phase)
+        privileged[:, PRIVILEGED_SLICES["phase_sin"]] = phase_sin
+        privileged[:, PRIVILEGED_SLICES["phase_cos"]] = phase_cos
         privileged[:, PRIVILEGED_SLICES["desired_contact"]] = gaits.desired_contact(
-            foot_phase, self._duty[gait][:, None]
+            foot_phase, gaits.GAIT_DUTY[gait][:, None]
         )
         out["privileged"] = privileged.astype(observation["privileged"].dtype)
         return out

@@ -1,4 +1,10 @@
-"""The DMLoco diffusion policy: network, normalizers, policy, checkpoints, offline pretraining.
+"""The DMLoco diffusion policy: network, normalizers, schedulers, policy, checkpoints, offline pretraining.
+
+Modules: ``config`` (UnetConfig, SamplerConfig, PretrainConfig; no torch), ``network`` (the
+conditional UNet), ``normalizer``, ``schedulers`` (diffusers DDPM / DDIM), ``policy``
+(``DiffusionPolicy``, SB3's policy contract, and the named loaders), ``batch_policy`` (the
+evaluation adapter with open-loop chunks), ``checkpoint`` (the versioned format), ``data``
+(training windows), ``pretrain`` (the offline loop), ``experiments`` (helpers of the examples).
 
 ``load_pretrained`` (DDIM 5 steps, the DMLoco policy) and ``load_diffuseloco`` (the same
 offline recipe sampled with DDPM 100, the DiffuseLoco baseline) are the zero-argument loaders
@@ -20,18 +26,18 @@ _EXPORTS: dict[str, str] = {
     "ObservationLayout": "checkpoint",
     "PRETRAINED_DATASET": "config",
     "PretrainConfig": "config",
+    "SamplerConfig": "config",
     "UnetConfig": "config",
     "ConditionalUnet1D": "network",
     "count_parameters": "network",
     "AffineNormalizer": "normalizer",
     "PolicyNormalizer": "normalizer",
-    "PRETRAINED_PATH": "policy",
-    "DiffusionBatchPolicy": "policy",
+    "make_noise_scheduler": "schedulers",
+    "DiffusionBatchPolicy": "batch_policy",
+    "PRETRAINED_PATH": "loading",
     "DiffusionPolicy": "policy",
-    "SamplerConfig": "policy",
-    "load_diffuseloco": "policy",
-    "load_pretrained": "policy",
-    "make_noise_scheduler": "policy",
+    "load_diffuseloco": "loading",
+    "load_pretrained": "loading",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -5,10 +5,10 @@ with ``torch.load(weights_only=True)`` (tensors, numbers, strings, lists and dic
 
     format_version  int, FORMAT_VERSION
     kind            "dmloco-diffusion-policy"
-    layout          {state_dim, goal_dim, state_horizon, action_horizon, action_dim}
+    layout          {state_dim, goal_dim, history_length, action_horizon, action_dim}
     network         UnetConfig as a dict
     scheduler       the training DDPMScheduler's config (num_train_timesteps, beta_schedule, ...)
-    sampler         {sampler: "ddim" | "ddpm", num_inference_steps, eta}: the default sampling
+    sampler         {sampler: "ddim" | "ddpm", num_inference_steps, eta, noise_seed}: the default sampling
     normalizer      PolicyNormalizer buffers (float32)
     weights         network weights (the EMA weights for a trained policy; float16 when shipped)
     weights_dtype   "float32" | "float16"
@@ -17,10 +17,19 @@ with ``torch.load(weights_only=True)`` (tensors, numbers, strings, lists and dic
 A pretraining run's checkpoint (``kind = "dmloco-pretrain-run"``) holds a policy checkpoint
 under ``policy`` plus everything needed to resume (see :mod:`dmloco_algos.diffusion.pretrain`).
 :func:`read_policy_payload` accepts either.
+
+Versions: 2 names the history length ``history_length``; 1 (the shipped pretrained policy)
+named it ``state_horizon``. A version-1 file is upgraded in memory on reading
+(:func:`upgrade_payload`); any other version is refused.
+
+This is the project's own format (atomic, ``weights_only``-safe, layout-checked):
+``DiffusionPolicy.save_checkpoint`` / ``load_checkpoint`` read and write it.
+``DiffusionPolicy.save`` / ``load`` are Stable-Baselines3's ``{"state_dict", "data"}`` files.
 """
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -30,8 +39,11 @@ from gymnasium import spaces
 
 from dmloco_gym.io import atomic_write
 
-FORMAT_VERSION: int = 1
-"""Version of the layout above; a checkpoint of another version is refused, never guessed at."""
+FORMAT_VERSION: int = 2
+"""Version of the layout above; a checkpoint of another version is refused, never guessed at
+(version 1 is upgraded, see :func:`upgrade_payload`)."""
+UPGRADABLE_VERSIONS: tuple[int, ...] = (1,)
+"""Older versions this code reads by upgrading them."""
 POLICY_KIND: str = "dmloco-diffusion-policy"
 RUN_KIND: str = "dmloco-pretrain-run"
 
@@ -42,14 +54,14 @@ class ObservationLayout:
 
     :param state_dim: Ds, size of a ``state`` frame (42).
     :param goal_dim: Dg, size of a ``goal`` frame (7).
-    :param state_horizon: To, frames of history (30).
+    :param history_length: To, frames of history (30).
     :param action_horizon: Ta, actions predicted per sample (1; up to 16 in the ablation).
     :param action_dim: Da, size of an action (12).
     """
 
     state_dim: int = 42
     goal_dim: int = 7
-    state_horizon: int = 30
+    history_length: int = 30
     action_horizon: int = 1
     action_dim: int = 12
 
@@ -71,11 +83,11 @@ class ObservationLayout:
         return cls(**{f.name: int(data[f.name]) for f in fields(cls)})
 
     def observation_space(self) -> spaces.Dict:
-        """The history observation space (``FrameHistory(env, state_horizon)``) the policy reads."""
+        """The history observation space (``FrameHistory(env, history_length)``) the policy reads."""
         return spaces.Dict(
             {
-                "state": spaces.Box(-float("inf"), float("inf"), (self.state_horizon, self.state_dim), "float32"),
-                "goal": spaces.Box(-float("inf"), float("inf"), (self.state_horizon, self.goal_dim), "float32"),
+                "state": spaces.Box(-float("inf"), float("inf"), (self.history_length, self.state_dim), "float32"),
+                "goal": spaces.Box(-float("inf"), float("inf"), (self.history_length, self.goal_dim), "float32"),
             }
         )
 
@@ -94,7 +106,11 @@ def layout_of_spaces(observation_space: spaces.Dict, action_space: spaces.Box) -
     state, goal = observation_space["state"].shape, observation_space["goal"].shape
     if state[0] != goal[0]:
         raise ValueError(f"state history {state[0]} and goal history {goal[0]} differ")
-    return {"state_dim": state[1], "goal_dim": goal[1], "state_horizon": state[0], "action_dim": action_space.shape[0]}
+    return {"state_dim": state[1], "goal_dim": goal[1], "history_length": state[0], "action_dim": action_space.shape[0]}
+
+
+RETRAIN_FLAGS: dict[str, str] = {"history_length": "--state-horizon", "action_horizon": "--action-horizon"}
+"""The ``dmloco pretrain`` flag that sets each layout field a new training run can change."""
 
 
 def check_layout(
@@ -102,16 +118,13 @@ def check_layout(
 ) -> None:
     """Refuse a layout that differs from ``expected`` (a subset of the fields), naming the first field that differs.
 
-    The message reads ``checkpoint state_horizon=10 but the env gives 30; ...``.
+    The message reads ``checkpoint history_length=10 but the env gives 30; ...``.
     """
     for name, value in expected.items():
         have, want = getattr(layout, name), int(value)
         if want != have:
-            retrain = (
-                f"; train one for it with `dmloco pretrain --{name.replace('_', '-')} {want}`"
-                if name in ("state_horizon", "action_horizon")
-                else ""
-            )
+            flag = RETRAIN_FLAGS.get(name)
+            retrain = f"; train one for it with `dmloco pretrain {flag} {want}`" if flag else ""
             raise ValueError(f"{subject} {name}={have} but {source} {want}{retrain}")
 
 
@@ -121,19 +134,47 @@ def atomic_torch_save(payload: dict[str, Any], path: str | Path) -> Path:
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load a checkpoint of this format (any kind), checking its version."""
+    """Load a checkpoint of this format (any kind), checking its version (version 1 is upgraded)."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no diffusion-policy checkpoint at {path}")
-    payload = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        raise ValueError(
+            f"{path} is not a DMLoco diffusion checkpoint (it holds objects weights_only refuses); "
+            f"a Stable-Baselines3 policy file from DiffusionPolicy.save loads with DiffusionPolicy.load"
+        ) from error
     if not isinstance(payload, dict) or "format_version" not in payload:
         raise ValueError(f"{path} is not a DMLoco diffusion checkpoint (no format_version)")
-    if payload["format_version"] != FORMAT_VERSION:
+    version = payload["format_version"]
+    if version != FORMAT_VERSION and version not in UPGRADABLE_VERSIONS:
         raise ValueError(
-            f"checkpoint format_version={payload['format_version']} but this code reads {FORMAT_VERSION}: "
-            f"{path} was written by another version of dmloco_algos.diffusion"
+            f"checkpoint format_version={version} but this code reads {FORMAT_VERSION} "
+            f"(and upgrades {UPGRADABLE_VERSIONS}): {path} was written by another version of dmloco_algos.diffusion"
         )
-    return payload
+    return upgrade_payload(payload)
+
+
+def upgrade_payload(payload: dict[str, Any]) -> dict[str, Any]:
+    """A payload of any readable version in this version's terms (a new dict; the input is not changed).
+
+    1 -> 2: ``state_horizon`` became ``history_length`` in ``layout`` and in a run's ``config``
+    (and in the policy payload a run checkpoint nests).
+    """
+    if payload["format_version"] == FORMAT_VERSION:
+        return payload
+    upgraded = dict(payload, format_version=FORMAT_VERSION)
+    for key in ("layout", "config"):
+        if key in upgraded:
+            upgraded[key] = _renamed(upgraded[key], "state_horizon", "history_length")
+    if "policy" in upgraded:
+        upgraded["policy"] = upgrade_payload(upgraded["policy"])
+    return upgraded
+
+
+def _renamed(data: dict[str, Any], old: str, new: str) -> dict[str, Any]:
+    return {(new if key == old else key): value for key, value in data.items()}
 
 
 def read_policy_payload(path: str | Path) -> dict[str, Any]:

@@ -8,40 +8,50 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from dmloco_algos.common.config_cli import add_config_arguments, config_flags, config_from_args
+
 DEFAULT_RUN_DIR = Path("runs/pretrain")
+
+PRETRAIN_FIELDS: tuple[str, ...] = (
+    "dataset",
+    "steps",
+    "batch_size",
+    "learning_rate",
+    "history_length",
+    "action_horizon",
+    "warmup_steps",
+    "init_from",
+    "checkpoint_every",
+    "seed",
+)
+"""The :class:`~dmloco_algos.diffusion.config.PretrainConfig` fields ``dmloco pretrain`` takes as flags."""
+FLAGS: dict[str, str] = {"history_length": "--state-horizon"}
+"""Flags that keep their name after a field was renamed."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pretrain``."""
     from dmloco_algos.diffusion.config import PretrainConfig  # light: no torch at registration
 
-    defaults = PretrainConfig()
     parser = subparsers.add_parser("pretrain", help="pretrain the diffusion policy on an expert dataset")
-    parser.add_argument("--dataset", default=defaults.dataset, help="Minari dataset id (several: comma-separated)")
     parser.add_argument("--run-dir", type=Path, default=DEFAULT_RUN_DIR, help="checkpoints, summary, TensorBoard logs")
     parser.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
-    parser.add_argument("--steps", type=int, default=defaults.steps, help="optimizer steps in total")
-    parser.add_argument("--batch-size", type=int, default=defaults.batch_size)
-    parser.add_argument("--learning-rate", type=float, default=defaults.learning_rate)
-    parser.add_argument("--state-horizon", type=int, default=defaults.state_horizon, help="frames of history (To)")
-    parser.add_argument("--action-horizon", type=int, default=defaults.action_horizon, help="actions per sample (Ta)")
-    parser.add_argument("--warmup-steps", type=int, default=defaults.warmup_steps, help="linear LR warm-up")
-    parser.add_argument(
-        "--init-from",
-        default=defaults.init_from,
-        metavar="CHECKPOINT",
-        help="start from this policy's weights and normalizer (finetune, e.g. after a DAgger round)",
-    )
-    parser.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every)
-    parser.add_argument("--seed", type=int, default=defaults.seed)
+    add_config_arguments(parser, PretrainConfig, only=PRETRAIN_FIELDS, flags=FLAGS, metavar={"init_from": "CHECKPOINT"})
     parser.add_argument(
         "--ship",
         type=Path,
         metavar="PATH",
-        help="also write the EMA policy in float16 here (dmloco_algos/assets/dmloco_pretrained.pt)",
+        help="also write the EMA policy in float16 here (dmloco_algos/assets/dmloco_pretrained.pt; "
+        "a file in the package assets is recorded in its manifest)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(run=run_pretrain)
+
+
+def pretrain_command(config, run_dir: Path, ship: Path | None = None) -> str:
+    """The ``dmloco pretrain`` command line that runs ``config`` (recorded with a shipped policy)."""
+    flags = config_flags(config, only=PRETRAIN_FIELDS, flags=FLAGS)
+    return " ".join(["dmloco pretrain", *flags, f"--run-dir {run_dir}", *([f"--ship {ship}"] if ship else [])])
 
 
 def run_pretrain(args: argparse.Namespace) -> int:
@@ -49,18 +59,7 @@ def run_pretrain(args: argparse.Namespace) -> int:
     from dmloco_algos.diffusion.config import PretrainConfig
     from dmloco_algos.diffusion.pretrain import pretrain, read_summary, ship
 
-    config = PretrainConfig(
-        dataset=args.dataset,
-        steps=args.steps,
-        batch_size=args.batch_size,
-        learning_rate=args.learning_rate,
-        state_horizon=args.state_horizon,
-        action_horizon=args.action_horizon,
-        checkpoint_every=args.checkpoint_every,
-        seed=args.seed,
-        warmup_steps=args.warmup_steps,
-        init_from=args.init_from,
-    )
+    config = config_from_args(PretrainConfig, args)
     policy_path = pretrain(config, args.run_dir, resume=args.resume, progress=not args.no_progress)
     summary = read_summary(args.run_dir)
     val = "n/a" if summary["val_loss"] is None else f"{summary['val_loss']:.4f}"
@@ -69,5 +68,5 @@ def run_pretrain(args: argparse.Namespace) -> int:
         f"{summary['wall_time_s']:.0f} s, peak {summary['peak_memory_mb']:.0f} MB)"
     )
     if args.ship:
-        print(f"shipped {ship(args.run_dir, args.ship)}")
+        print(f"shipped {ship(args.run_dir, args.ship, command=pretrain_command(config, args.run_dir, args.ship))}")
     return 0

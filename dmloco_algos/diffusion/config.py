@@ -1,6 +1,7 @@
 """Configuration dataclasses of the diffusion package (no torch import: the ``dmloco`` CLI reads them).
 
 * :class:`UnetConfig`: sizes of the noise-prediction network;
+* :class:`SamplerConfig`: how actions are sampled (scheduler, steps, eta, the fixed noise's seed);
 * :class:`PretrainConfig`: hyperparameters of an offline pretraining run.
 """
 
@@ -14,6 +15,43 @@ PRETRAINED_DATASET: str = "dmloco/aliengo-multigait-dart-v0"
 --episodes-per-gait 150`` builds it; cloning the clean ``dmloco/aliengo-multigait-expert-v0``
 reached 45 % success). The shipped policy was trained on it, then finetuned with a sigma 0.2 set
 pooled in (``--init-from``; the README lists both commands)."""
+
+
+SAMPLERS: tuple[str, ...] = ("ddim", "ddpm")
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """How actions are sampled.
+
+    :param sampler: ``"ddim"`` or ``"ddpm"``.
+    :param num_inference_steps: denoising steps, 1 .. num_train_timesteps (DDIM 5 = timesteps 80, 60, 40, 20, 0).
+    :param eta: DDIM's noise level (0: deterministic given the initial noise; 1 while finetuning). DDPM: must be 0.
+    :param noise_seed: seed of the fixed initial noise used by ``deterministic=True``.
+    """
+
+    sampler: str = "ddim"
+    num_inference_steps: int = 5
+    eta: float = 0.0
+    noise_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.sampler not in SAMPLERS:
+            raise ValueError(f"sampler={self.sampler!r} must be one of {SAMPLERS}")
+        if self.num_inference_steps < 1:
+            raise ValueError(f"num_inference_steps={self.num_inference_steps} must be at least 1")
+        if self.sampler == "ddpm" and self.eta != 0.0:
+            raise ValueError(f"eta={self.eta} only applies to DDIM; DDPM's noise level is fixed by its schedule")
+        if self.eta < 0:
+            raise ValueError(f"eta={self.eta} must be >= 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "sampler": self.sampler,
+            "num_inference_steps": int(self.num_inference_steps),
+            "eta": float(self.eta),
+            "noise_seed": int(self.noise_seed),
+        }
 
 
 @dataclass(frozen=True)
@@ -65,7 +103,8 @@ class PretrainConfig:
 
     :param dataset: Minari dataset id (``dmloco collect`` builds it), or several joined by commas,
         whose episodes are pooled (a DAgger round aggregates its data with the earlier rounds').
-    :param state_horizon: To, frames of history the policy reads (paper: 30; ablation 1 .. 50).
+    :param history_length: To, frames of history the policy reads (paper: 30; ablation 1 .. 50;
+        ``dmloco pretrain --state-horizon``).
     :param action_horizon: Ta, actions per sample (paper: 1; ablation up to 16).
     :param batch_size: windows per optimizer step.
     :param learning_rate: AdamW peak learning rate.
@@ -90,7 +129,7 @@ class PretrainConfig:
     """
 
     dataset: str = PRETRAINED_DATASET
-    state_horizon: int = 30
+    history_length: int = 30
     action_horizon: int = 1
     batch_size: int = 512
     learning_rate: float = 3e-4
@@ -121,7 +160,7 @@ class PretrainConfig:
             self.unet = UnetConfig(**self.unet)
         self.adam_betas = tuple(float(b) for b in self.adam_betas)
         for name in (
-            "state_horizon",
+            "history_length",
             "action_horizon",
             "batch_size",
             "steps",

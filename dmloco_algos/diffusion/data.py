@@ -42,12 +42,12 @@ class EpisodeArrays:
 
 
 def load_episodes(dataset_id: str) -> list[EpisodeArrays]:
-    """All episodes of a Minari dataset (through :func:`dmloco_algos.data.collection.load`), as float32 arrays.
+    """All episodes of a Minari dataset (through :func:`dmloco_algos.data.minari_io.load`), as float32 arrays.
 
     The action targets are the expert's labels ``infos["expert_action"]`` where the dataset has
     them (they differ from the executed ``actions`` in a DART dataset), else ``actions``.
     """
-    from dmloco_algos.data.collection import load
+    from dmloco_algos.data.minari_io import load
 
     dataset = load(dataset_id)
     return [
@@ -88,18 +88,18 @@ class HistoryWindows:
     the episode's offset + t.
 
     :param episodes: the episodes to draw from.
-    :param state_horizon: To.
+    :param history_length: To.
     :param action_horizon: Ta.
     """
 
-    def __init__(self, episodes: Sequence[EpisodeArrays], state_horizon: int, action_horizon: int) -> None:
-        if state_horizon < 1 or action_horizon < 1:
-            raise ValueError(f"state_horizon={state_horizon} and action_horizon={action_horizon} must be >= 1")
-        self.state_horizon, self.action_horizon = state_horizon, action_horizon
+    def __init__(self, episodes: Sequence[EpisodeArrays], history_length: int, action_horizon: int) -> None:
+        if history_length < 1 or action_horizon < 1:
+            raise ValueError(f"history_length={history_length} and action_horizon={action_horizon} must be >= 1")
+        self.history_length, self.action_horizon = history_length, action_horizon
         usable = [e for e in episodes if len(e.action) >= action_horizon]
         if not usable:
             raise ValueError(f"no episode has the {action_horizon} actions an action chunk needs")
-        pad = state_horizon - 1
+        pad = history_length - 1
         frames, actions, obs_starts, act_starts = [], [], [], []
         frame_offset = action_offset = 0
         for episode in usable:
@@ -123,7 +123,7 @@ class HistoryWindows:
 
     def gather(self, index: torch.Tensor) -> dict[str, torch.Tensor]:
         """Windows ``index`` (B,) -> ``state`` (B, To, Ds), ``goal`` (B, To, Dg), ``action`` (B, Ta, Da)."""
-        frames = self.frames[self.obs_starts[index, None] + torch.arange(self.state_horizon)]
+        frames = self.frames[self.obs_starts[index, None] + torch.arange(self.history_length)]
         action = self.actions[self.action_starts[index, None] + torch.arange(self.action_horizon)]
         return {"state": frames[..., : self.state_dim], "goal": frames[..., self.state_dim :], "action": action}
 

@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 import numpy as np
 import torch
 
-from dmloco_algos.data.collection import SAMPLE_DATASET
+from dmloco_algos.data.minari_io import SAMPLE_DATASET
 from dmloco_algos.diffusion.network import UnetConfig
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_algos.diffusion.pretrain import PretrainConfig
@@ -66,8 +66,8 @@ def example_history(policy: DiffusionPolicy, seed: int = 0) -> dict[str, np.ndar
     rng = np.random.default_rng(seed)
     layout = policy.layout
     return {
-        "state": rng.normal(0.0, 0.5, size=(layout.state_horizon, layout.state_dim)).astype(np.float32),
-        "goal": rng.normal(0.0, 0.5, size=(layout.state_horizon, layout.goal_dim)).astype(np.float32),
+        "state": rng.normal(0.0, 0.5, size=(layout.history_length, layout.state_dim)).astype(np.float32),
+        "goal": rng.normal(0.0, 0.5, size=(layout.history_length, layout.goal_dim)).astype(np.float32),
     }
 
 

@@ -1,6 +1,6 @@
 """The noise-prediction network: a 1-D conditional UNet over the action sequence.
 
-Shapes (letters used throughout the diffusion package): B batch, To state horizon (frames of
+Shapes (letters used throughout the diffusion package): B batch, To history length (frames of
 history), Do = Ds + Dg frame size (42 + 7), Ta action horizon, Da action size (12), C channels,
 L sequence length inside the UNet.
 
@@ -140,9 +140,9 @@ class ConditionalResidualBlock1D(nn.Module):
 class ObservationEncoder(nn.Module):
     """MLP on the flattened history: ``obs`` (B, To, Do) -> (B, out_dim)."""
 
-    def __init__(self, obs_dim: int, state_horizon: int, hidden_dims: Sequence[int], out_dim: int) -> None:
+    def __init__(self, obs_dim: int, history_length: int, hidden_dims: Sequence[int], out_dim: int) -> None:
         super().__init__()
-        sizes = [obs_dim * state_horizon, *hidden_dims]
+        sizes = [obs_dim * history_length, *hidden_dims]
         layers: list[nn.Module] = []
         for size_in, size_out in zip(sizes[:-1], sizes[1:]):
             layers += [nn.Linear(size_in, size_out), nn.Mish()]
@@ -158,15 +158,15 @@ class ConditionalUnet1D(nn.Module):
 
     :param action_dim: Da, size of one action (12).
     :param obs_dim: Do, size of one observation frame (state 42 + goal 7 = 49).
-    :param state_horizon: To, frames of history the observation encoder reads (30).
+    :param history_length: To, frames of history the observation encoder reads (30).
     :param config: layer sizes (:class:`UnetConfig`).
     """
 
-    def __init__(self, action_dim: int, obs_dim: int, state_horizon: int, config: UnetConfig | None = None) -> None:
+    def __init__(self, action_dim: int, obs_dim: int, history_length: int, config: UnetConfig | None = None) -> None:
         super().__init__()
         config = config or UnetConfig()
         self.config = config
-        self.action_dim, self.obs_dim, self.state_horizon = action_dim, obs_dim, state_horizon
+        self.action_dim, self.obs_dim, self.history_length = action_dim, obs_dim, history_length
         k, groups = config.kernel_size, config.n_groups
         cond_dim = config.step_embed_dim + config.obs_embed_dim
 
@@ -177,7 +177,7 @@ class ConditionalUnet1D(nn.Module):
         self.step_encoder = nn.Sequential(
             SinusoidalStepEmbedding(e), nn.Linear(e, 4 * e), nn.Mish(), nn.Linear(4 * e, e)
         )
-        self.obs_encoder = ObservationEncoder(obs_dim, state_horizon, config.obs_hidden_dims, config.obs_embed_dim)
+        self.obs_encoder = ObservationEncoder(obs_dim, history_length, config.obs_hidden_dims, config.obs_embed_dim)
 
         dims = (action_dim, *config.down_dims)
         levels = list(zip(dims[:-1], dims[1:]))
@@ -218,9 +218,9 @@ class ConditionalUnet1D(nn.Module):
 
     def encode_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """Normalized history ``obs`` (B, To, Do) -> embedding (B, obs_embed_dim); reused across denoising steps."""
-        if obs.shape[1:] != (self.state_horizon, self.obs_dim):
+        if obs.shape[1:] != (self.history_length, self.obs_dim):
             raise ValueError(
-                f"observation of shape {tuple(obs.shape)}; the network reads (B, {self.state_horizon}, {self.obs_dim})"
+                f"observation of shape {tuple(obs.shape)}; the network reads (B, {self.history_length}, {self.obs_dim})"
             )
         return self.obs_encoder(obs)
 

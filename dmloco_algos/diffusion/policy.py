@@ -1,14 +1,15 @@
 """The DMLoco diffusion policy: a conditional UNet denoiser with stock diffusers schedulers.
 
-Shapes: B batch, To state horizon, Ds / Dg / Do state / goal / frame size (42 / 7 / 49),
+Shapes: B batch, To history length, Ds / Dg / Do state / goal / frame size (42 / 7 / 49),
 Ta action horizon, Da action size (12).
 
-The policy is assembled from injected parts (Diffusion Policy style): the noise-prediction
-network (:class:`~dmloco_algos.diffusion.network.ConditionalUnet1D`), the training noise
-scheduler (``DDPMScheduler``: 100 steps, ``squaredcos_cap_v2``, epsilon prediction, clean
-sample clipped to [-1, 1]) and a sampling scheduler built from the same betas: DDIM (default,
-5 steps: timesteps 80, 60, 40, 20, 0, eta = 0) or DDPM with any number of steps. Changing the
-sampler is a configuration change (:meth:`DiffusionPolicy.set_sampler`), not a retraining.
+The policy is assembled from parts given by configuration (Diffusion Policy style): the
+noise-prediction network (:class:`~dmloco_algos.diffusion.network.ConditionalUnet1D`, built
+from a :class:`UnetConfig` or passed in), the training noise scheduler (``DDPMScheduler``: 100
+steps, ``squaredcos_cap_v2``, epsilon prediction, clean sample clipped to [-1, 1]) and a
+sampling scheduler built from the same betas: DDIM (default, 5 steps: timesteps 80, 60, 40,
+20, 0, eta = 0) or DDPM with any number of steps. Changing the sampler is a configuration
+change (:meth:`DiffusionPolicy.set_sampler`), not a retraining.
 
 Sampling, as in the paper: start from Gaussian noise a^K (B, Ta, Da) and for each sampling
 timestep k predict epsilon(a^k, k, S_t, G_t) and step to a^(k-1) with the scheduler; a^0 is
@@ -26,22 +27,30 @@ depends on the row).
 Action chunks (Ta > 1, the paper's ablation) are executed open-loop by
 :class:`DiffusionBatchPolicy`: the whole chunk a_t..a_{t+Ta-1} is played before the policy
 samples again; SB3's :meth:`~DiffusionPolicy.predict` returns the first action of a chunk.
+
+Two file formats:
+
+* SB3's (:meth:`DiffusionPolicy.save` / :meth:`DiffusionPolicy.load`): ``{"state_dict", "data"}``
+  with ``data = _get_constructor_parameters()``, so ``DiffusionPolicy(**data)`` rebuilds the
+  policy (what SB3's ``BasePolicy`` and an ``OnPolicyAlgorithm`` such as DPPO rely on);
+* the project's versioned checkpoint (:meth:`DiffusionPolicy.save_checkpoint` /
+  :meth:`DiffusionPolicy.load_checkpoint`, :mod:`dmloco_algos.diffusion.checkpoint`): atomic,
+  ``weights_only``-safe, refusing another observation layout; ``dmloco pretrain`` writes it and
+  the shipped assets, ``dmloco evaluate --policy PATH.pt`` and :func:`~dmloco_algos.diffusion.loading.load_pretrained` read it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 import torch.nn.functional as F
-from diffusers import DDIMScheduler, DDPMScheduler
+from diffusers import DDPMScheduler
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.utils import get_device
 
-from dmloco_algos.common.assets import ASSETS_DIR
 from dmloco_algos.diffusion.checkpoint import (
     FORMAT_VERSION,
     POLICY_KIND,
@@ -51,117 +60,78 @@ from dmloco_algos.diffusion.checkpoint import (
     layout_of_spaces,
     read_policy_payload,
 )
-from dmloco_algos.diffusion.config import PRETRAINED_DATASET, UnetConfig
+from dmloco_algos.diffusion.config import SAMPLERS, SamplerConfig, UnetConfig
 from dmloco_algos.diffusion.network import ConditionalUnet1D
 from dmloco_algos.diffusion.normalizer import PolicyNormalizer
+from dmloco_algos.diffusion.schedulers import make_noise_scheduler, make_sampling_scheduler, scheduler_config
 
-SAMPLERS: tuple[str, ...] = ("ddim", "ddpm")
-PRETRAINED_PATH: Path = ASSETS_DIR / "dmloco_pretrained.pt"
-"""The shipped pretrained policy (fp16 EMA weights), written by ``dmloco pretrain --ship``."""
-
-
-@dataclass(frozen=True)
-class SamplerConfig:
-    """How actions are sampled.
-
-    :param sampler: ``"ddim"`` or ``"ddpm"``.
-    :param num_inference_steps: denoising steps, 1 .. num_train_timesteps (DDIM 5 = timesteps 80, 60, 40, 20, 0).
-    :param eta: DDIM's noise level (0: deterministic given the initial noise; 1 while finetuning). DDPM: must be 0.
-    :param noise_seed: seed of the fixed initial noise used by ``deterministic=True``.
-    """
-
-    sampler: str = "ddim"
-    num_inference_steps: int = 5
-    eta: float = 0.0
-    noise_seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.sampler not in SAMPLERS:
-            raise ValueError(f"sampler={self.sampler!r} must be one of {SAMPLERS}")
-        if self.num_inference_steps < 1:
-            raise ValueError(f"num_inference_steps={self.num_inference_steps} must be at least 1")
-        if self.sampler == "ddpm" and self.eta != 0.0:
-            raise ValueError(f"eta={self.eta} only applies to DDIM; DDPM's noise level is fixed by its schedule")
-        if self.eta < 0:
-            raise ValueError(f"eta={self.eta} must be >= 0")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "sampler": self.sampler,
-            "num_inference_steps": int(self.num_inference_steps),
-            "eta": float(self.eta),
-            "noise_seed": int(self.noise_seed),
-        }
-
-
-def make_noise_scheduler(num_train_timesteps: int = 100, beta_schedule: str = "squaredcos_cap_v2") -> DDPMScheduler:
-    """The training scheduler: epsilon prediction, clean sample clipped to [-1, 1] (the action range)."""
-    return DDPMScheduler(
-        num_train_timesteps=num_train_timesteps,
-        beta_schedule=beta_schedule,
-        prediction_type="epsilon",
-        clip_sample=True,
-    )
-
-
-def scheduler_config(scheduler: DDPMScheduler) -> dict[str, Any]:
-    """A scheduler's public config (what a checkpoint stores to rebuild it)."""
-    return {key: value for key, value in dict(scheduler.config).items() if not key.startswith("_")}
-
-
-def make_sampling_scheduler(noise_scheduler: DDPMScheduler, sampler: SamplerConfig) -> DDIMScheduler | DDPMScheduler:
-    """A DDIM or DDPM scheduler on the training betas, with its timesteps set for ``sampler``."""
-    cls = DDIMScheduler if sampler.sampler == "ddim" else DDPMScheduler
-    scheduler = cls.from_config(scheduler_config(noise_scheduler))
-    total = noise_scheduler.config.num_train_timesteps
-    if sampler.num_inference_steps > total:
-        raise ValueError(f"num_inference_steps={sampler.num_inference_steps} exceeds the {total} training timesteps")
-    scheduler.set_timesteps(sampler.num_inference_steps)
-    return scheduler
+__all__ = [
+    "SAMPLERS",
+    "DiffusionPolicy",
+    "SamplerConfig",
+    "make_noise_scheduler",
+]
 
 
 class DiffusionPolicy(BasePolicy):
     """Diffusion policy over action sequences, conditioned on the state and goal history.
 
+    Every constructor argument is plain data (spaces, configs, tensors), so the policy rebuilds
+    from :meth:`_get_constructor_parameters` alone: SB3's ``save`` / ``load`` and
+    ``BaseAlgorithm.load`` work on it. The network is built here, from ``unet``.
+
     :param observation_space: history observation space: ``state`` (To, Ds), ``goal`` (To, Dg)
         (``FrameHistory(env, To).observation_space``; extra keys are ignored).
     :param action_space: ``Box(-1, 1, (Da,))``; sampled actions are clipped to it.
-    :param network: the noise predictor; its ``state_horizon``, ``obs_dim`` and ``action_dim``
-        must match the spaces.
-    :param noise_scheduler: the training ``DDPMScheduler`` (:func:`make_noise_scheduler`).
-    :param normalizer: observation and action statistics (fit with :meth:`PolicyNormalizer.fit`
-        before training; identity when omitted).
+    :param unet: sizes of the noise predictor (:class:`UnetConfig`; the authors' ~5 M parameters when None).
+    :param noise_scheduler_config: the training ``DDPMScheduler``'s config
+        (:func:`~dmloco_algos.diffusion.schedulers.scheduler_config`; :func:`make_noise_scheduler`'s when None).
+    :param normalizer_statistics: ``PolicyNormalizer.state_dict()`` (fit with :meth:`PolicyNormalizer.fit`
+        before training); identity statistics when None.
     :param action_horizon: Ta, actions per sample (1 in the paper; 4 to 16 in its ablation).
     :param sampler: sampling scheduler and steps (:class:`SamplerConfig`); see :meth:`set_sampler`.
+    :param metadata: free-form facts carried with the policy's checkpoints (dataset, step, losses).
+    :param network: an existing noise predictor to use instead of building one (it must have the
+        sizes of ``unet`` and the spaces); for a policy around another set of weights, see :meth:`with_network`.
     """
 
     def __init__(
         self,
         observation_space: spaces.Dict,
         action_space: spaces.Box,
-        network: ConditionalUnet1D,
-        noise_scheduler: DDPMScheduler,
-        normalizer: PolicyNormalizer | None = None,
+        unet: UnetConfig | None = None,
+        noise_scheduler_config: dict[str, Any] | None = None,
+        normalizer_statistics: dict[str, torch.Tensor] | None = None,
         action_horizon: int = 1,
         sampler: SamplerConfig | None = None,
+        metadata: dict[str, Any] | None = None,
+        network: ConditionalUnet1D | None = None,
     ) -> None:
         super().__init__(observation_space, action_space, squash_output=False)
         self.layout = ObservationLayout(
             **layout_of_spaces(observation_space, action_space), action_horizon=action_horizon
         )
+        layout = self.layout
+        if network is None:
+            network = ConditionalUnet1D(layout.action_dim, layout.obs_dim, layout.history_length, unet)
+        elif unet is not None and network.config != unet:
+            raise ValueError(f"network has sizes {network.config} but unet={unet}")
         check_layout(
-            self.layout,
-            {"state_horizon": network.state_horizon, "action_dim": network.action_dim},
+            layout,
+            {"history_length": network.history_length, "action_dim": network.action_dim},
             subject="observation/action space",
             source="the network reads",
         )
-        if network.obs_dim != self.layout.obs_dim:
-            raise ValueError(f"network obs_dim={network.obs_dim} but state + goal frames have {self.layout.obs_dim}")
+        if network.obs_dim != layout.obs_dim:
+            raise ValueError(f"network obs_dim={network.obs_dim} but state + goal frames have {layout.obs_dim}")
         self.network = network
-        self.noise_scheduler = noise_scheduler
-        self.normalizer = normalizer or PolicyNormalizer(
-            self.layout.state_dim, self.layout.goal_dim, self.layout.action_dim
+        self.noise_scheduler = (
+            DDPMScheduler(**noise_scheduler_config) if noise_scheduler_config is not None else make_noise_scheduler()
         )
+        self.normalizer = PolicyNormalizer(layout.state_dim, layout.goal_dim, layout.action_dim)
+        if normalizer_statistics is not None:
+            self.normalizer.load_state_dict(normalizer_statistics)
+        self.metadata: dict[str, Any] = dict(metadata or {})
         self.set_sampler(sampler or SamplerConfig())
 
     @classmethod
@@ -173,15 +143,37 @@ class DiffusionPolicy(BasePolicy):
         sampler: SamplerConfig | None = None,
     ) -> DiffusionPolicy:
         """A fresh (untrained) policy for ``layout`` with default parts."""
-        network = ConditionalUnet1D(layout.action_dim, layout.obs_dim, layout.state_horizon, unet)
         return cls(
             layout.observation_space(),
             layout.action_space(),
-            network,
-            make_noise_scheduler(num_train_timesteps),
+            unet,
+            scheduler_config(make_noise_scheduler(num_train_timesteps)),
             action_horizon=layout.action_horizon,
             sampler=sampler,
         )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        """SB3: the keyword arguments that rebuild this policy (``type(self)(**params)``; the
+        weights then come from ``load_state_dict``). Plain data only: spaces, configs, tensors."""
+        return {
+            "observation_space": self.observation_space,
+            "action_space": self.action_space,
+            "unet": self.network.config,
+            "noise_scheduler_config": scheduler_config(self.noise_scheduler),
+            "normalizer_statistics": _cpu_copy(self.normalizer.state_dict()),
+            "action_horizon": self.layout.action_horizon,
+            "sampler": self.sampler,
+            "metadata": dict(self.metadata),
+        }
+
+    def with_network(self, network: ConditionalUnet1D) -> DiffusionPolicy:
+        """A policy around ``network`` (e.g. a training run's EMA copy) that shares this one's
+        normalizer module, scheduler config and sampler."""
+        params = self._get_constructor_parameters()
+        del params["normalizer_statistics"]
+        policy = type(self)(**params, network=network)
+        policy.normalizer = self.normalizer
+        return policy
 
     # ------------------------------------------------------------------ sampling configuration
 
@@ -222,12 +214,15 @@ class DiffusionPolicy(BasePolicy):
     def initial_noise(self, batch: int, generator: torch.Generator | None, shared: bool) -> torch.Tensor:
         """a^K (B, Ta, Da): one draw per row, or (``shared``) one draw for the whole batch."""
         shape = (1 if shared else batch, self.layout.action_horizon, self.layout.action_dim)
-        return torch.randn(shape, generator=generator).expand(batch, -1, -1)
+        device = generator.device if generator is not None else self.device
+        return torch.randn(shape, generator=generator, device=device).to(self.device).expand(batch, -1, -1)
 
-    def conditional_sample(
-        self, obs_embedding: torch.Tensor, noise: torch.Tensor, generator: torch.Generator | None = None
+    def _denoise(
+        self, noise: torch.Tensor, obs_embedding: torch.Tensor, generator: torch.Generator | None
     ) -> torch.Tensor:
-        """Denoise ``noise`` (B, Ta, Da) given the encoded history (B, E); returns normalized actions (B, Ta, Da)."""
+        """The sampling loop: a^K = ``noise`` (B, Ta, Da), conditioned on the encoded history
+        ``obs_embedding`` (B, E), stepped by the sampling scheduler to a^0; returns normalized
+        actions (B, Ta, Da). DDPM's per-step noise (and DDIM's with eta > 0) comes from ``generator``."""
         scheduler = self.sampling_scheduler
         action = noise
         for k in scheduler.timesteps:
@@ -252,7 +247,7 @@ class DiffusionPolicy(BasePolicy):
             generator = torch.Generator(device=self.device).manual_seed(self.sampler.noise_seed)
         obs_embedding = self.network.encode_obs(self.normalizer.normalize_obs(state, goal))
         noise = self.initial_noise(state.shape[0], generator, shared=deterministic)
-        action_pred = self.normalizer.action.unnormalize(self.conditional_sample(obs_embedding, noise, generator))
+        action_pred = self.normalizer.action.unnormalize(self._denoise(noise, obs_embedding, generator))
         low = torch.as_tensor(self.action_space.low, device=self.device)
         high = torch.as_tensor(self.action_space.high, device=self.device)
         return {"action": torch.clamp(action_pred, low, high), "action_pred": action_pred}
@@ -273,13 +268,40 @@ class DiffusionPolicy(BasePolicy):
     def reset(self) -> None:
         """The policy keeps no state between calls (chunk playback lives in :class:`DiffusionBatchPolicy`)."""
 
-    # ------------------------------------------------------------------ checkpoints
+    # ------------------------------------------------------------------ SB3 policy files
+
+    def save(self, path: str | Path) -> None:
+        """SB3: write ``{"state_dict", "data": constructor parameters}`` (atomically); :meth:`load` reads it.
+
+        For the versioned, ``weights_only``-safe checkpoint that ``dmloco evaluate`` and the
+        shipped assets use, see :meth:`save_checkpoint`.
+        """
+        atomic_torch_save({"state_dict": self.state_dict(), "data": self._get_constructor_parameters()}, path)
+
+    @classmethod
+    def load(cls, path: str | Path, device: torch.device | str = "auto") -> DiffusionPolicy:
+        """SB3: rebuild a policy written by :meth:`save` (``cls(**data)``, then its state dict), on ``device``.
+
+        A versioned checkpoint (:meth:`save_checkpoint`, ``dmloco pretrain``) is refused with a
+        pointer to :meth:`load_checkpoint`.
+        """
+        device = get_device(device)
+        saved = torch.load(path, map_location=device, weights_only=False)  # the spaces are pickled objects
+        if not isinstance(saved, dict) or not {"state_dict", "data"} <= saved.keys():
+            versioned = isinstance(saved, dict) and "format_version" in saved
+            hint = " (a versioned checkpoint: use DiffusionPolicy.load_checkpoint)" if versioned else ""
+            raise ValueError(f"{path} is not an SB3 policy file with 'state_dict' and 'data'{hint}")
+        policy = cls(**saved["data"])
+        policy.load_state_dict(saved["state_dict"])
+        return policy.to(device)
+
+    # ------------------------------------------------------------------ versioned checkpoints
 
     def checkpoint_payload(self, fp16: bool = False, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
         """This policy in the versioned format of :mod:`dmloco_algos.diffusion.checkpoint`.
 
         :param fp16: store the network weights as float16 (half the size, for shipping).
-        :param metadata: free-form facts to store with it (dataset, step, losses).
+        :param metadata: free-form facts to store with it (dataset, step, losses); :attr:`metadata` when None.
         """
         dtype = torch.float16 if fp16 else torch.float32
         return {
@@ -289,42 +311,35 @@ class DiffusionPolicy(BasePolicy):
             "network": self.network.config.to_dict(),
             "scheduler": scheduler_config(self.noise_scheduler),
             "sampler": self.sampler.to_dict(),
-            "normalizer": {key: value.detach().cpu().clone() for key, value in self.normalizer.state_dict().items()},
-            "weights": {
-                key: value.detach().cpu().to(dtype).clone() for key, value in self.network.state_dict().items()
-            },
+            "normalizer": _cpu_copy(self.normalizer.state_dict()),
+            "weights": _cpu_copy(self.network.state_dict(), dtype),
             "weights_dtype": "float16" if fp16 else "float32",
-            "metadata": dict(metadata or {}),
+            "metadata": dict(self.metadata if metadata is None else metadata),
         }
 
-    def save(self, path: str | Path, fp16: bool = False, metadata: dict[str, Any] | None = None) -> Path:
-        """Write the checkpoint atomically (temporary file + ``os.replace``)."""
+    def save_checkpoint(self, path: str | Path, fp16: bool = False, metadata: dict[str, Any] | None = None) -> Path:
+        """Write the versioned checkpoint (:meth:`checkpoint_payload`) atomically (temporary file + ``os.replace``)."""
         return atomic_torch_save(self.checkpoint_payload(fp16=fp16, metadata=metadata), path)
 
     @classmethod
     def from_payload(cls, payload: dict[str, Any], device: str = "cpu") -> DiffusionPolicy:
         """Rebuild a policy from :meth:`checkpoint_payload` output (weights cast to float32)."""
         layout = ObservationLayout.from_dict(payload["layout"])
-        unet = UnetConfig(**payload["network"])
-        scheduler = DDPMScheduler(**payload["scheduler"])
-        network = ConditionalUnet1D(layout.action_dim, layout.obs_dim, layout.state_horizon, unet)
-        network.load_state_dict({key: value.float() for key, value in payload["weights"].items()})
-        normalizer = PolicyNormalizer(layout.state_dim, layout.goal_dim, layout.action_dim)
-        normalizer.load_state_dict(payload["normalizer"])
         policy = cls(
             layout.observation_space(),
             layout.action_space(),
-            network,
-            scheduler,
-            normalizer,
+            UnetConfig(**payload["network"]),
+            payload["scheduler"],
+            payload["normalizer"],
             action_horizon=layout.action_horizon,
             sampler=SamplerConfig(**payload["sampler"]),
+            metadata=payload.get("metadata", {}),
         )
-        policy.metadata = dict(payload.get("metadata", {}))
+        policy.network.load_state_dict({key: value.float() for key, value in payload["weights"].items()})
         return policy.to(device).eval()
 
     @classmethod
-    def load(
+    def load_checkpoint(
         cls,
         path: str | Path,
         device: str = "cpu",
@@ -332,11 +347,11 @@ class DiffusionPolicy(BasePolicy):
         action_space: spaces.Box | None = None,
         action_horizon: int | None = None,
     ) -> DiffusionPolicy:
-        """Load a policy (or a pretraining run's) checkpoint.
+        """Load a versioned policy (or pretraining-run) checkpoint, in eval mode.
 
         With ``observation_space`` / ``action_space`` (the env's, history-wrapped) and
         ``action_horizon``, a checkpoint made for another layout is refused with an error that
-        names the differing field (``checkpoint state_horizon=10 but the env gives 30``).
+        names the differing field (``checkpoint history_length=10 but the env gives 30``).
         """
         payload = read_policy_payload(path)
         layout = ObservationLayout.from_dict(payload["layout"])
@@ -351,79 +366,6 @@ class DiffusionPolicy(BasePolicy):
         return cls.from_payload(payload, device)
 
 
-class DiffusionBatchPolicy:
-    """A :class:`DiffusionPolicy` for ``dmloco_gym.evaluation`` (the batched-policy protocol).
-
-    Wrap a policy in this before handing it to the evaluation harness (a bare ``DiffusionPolicy``
-    is an ``nn.Module`` whose ``forward`` takes tensors, not the env's arrays).
-
-    ``policy(obs) -> actions`` with ``obs`` a dict of (N, To, ...) histories and actions (N, Da).
-    With Ta > 1 every robot plays its sampled chunk open-loop, one action per call, and samples
-    a new chunk after Ta calls (or after :meth:`reset` for its row), as in the paper's
-    action-horizon ablation. (An env that auto-resets a robot mid-chunk, after a fall, finishes
-    the old chunk first; the evaluation no longer counts a fallen robot.)
-
-    :param policy: the diffusion policy (put in eval mode).
-    :param deterministic: fixed, seeded noise (the evaluation default); else stochastic sampling.
-    :param seed: seeds the generator of stochastic sampling (reproducible runs).
-    """
-
-    privileged_obs: bool = False
-
-    def __init__(self, policy: DiffusionPolicy, deterministic: bool = True, seed: int = 0) -> None:
-        self.policy = policy.eval()
-        self.history_length = policy.layout.state_horizon
-        self.deterministic = deterministic
-        self.generator = torch.Generator().manual_seed(seed)
-        self._plan: np.ndarray | None = None
-        self._cursor: np.ndarray | None = None
-
-    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        horizon = self.policy.layout.action_horizon
-        rows = len(observation["state"])
-        if self._plan is None or len(self._plan) != rows:
-            self._plan = np.zeros((rows, horizon, self.policy.layout.action_dim), dtype=np.float32)
-            self._cursor = np.full(rows, horizon)
-        stale = np.flatnonzero(self._cursor >= horizon)
-        if stale.size:
-            history = {key: torch.as_tensor(np.asarray(observation[key])[stale]) for key in ("state", "goal")}
-            with torch.inference_mode():
-                chunk = self.policy.predict_action(history, self.deterministic, self.generator)["action"]
-            self._plan[stale] = chunk.numpy()
-            self._cursor[stale] = 0
-        action = self._plan[np.arange(rows), self._cursor]
-        self._cursor += 1
-        return action
-
-    def reset(self, mask: np.ndarray | None = None) -> None:
-        """Drop the remaining chunk of the rows in ``mask`` (all rows when None)."""
-        if self._cursor is not None:
-            self._cursor[slice(None) if mask is None else np.asarray(mask, dtype=bool)] = (
-                self.policy.layout.action_horizon
-            )
-
-
-def _load_shipped(path: Path | None, sampler: SamplerConfig, deterministic: bool) -> DiffusionBatchPolicy:
-    path = Path(path) if path is not None else PRETRAINED_PATH
-    if not path.exists():
-        raise FileNotFoundError(
-            f"no pretrained diffusion policy at {path}; train and ship one with "
-            f"`dmloco pretrain --dataset {PRETRAINED_DATASET} --run-dir runs/pretrain --ship {path}`"
-        )
-    return DiffusionBatchPolicy(DiffusionPolicy.load(path).set_sampler(sampler), deterministic=deterministic)
-
-
-def load_pretrained(path: str | Path | None = None) -> DiffusionBatchPolicy:
-    """DMLoco's pretrained policy (the shipped checkpoint), DDIM 5 steps, eta = 0, fixed noise."""
-    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), deterministic=True)
-
-
-def load_diffuseloco(path: str | Path | None = None) -> DiffusionBatchPolicy:
-    """The DiffuseLoco baseline: the same offline recipe (data, network, noise schedule, the same
-    pretrained checkpoint), sampled as DiffuseLoco does, with DDPM over all 100 steps and fresh
-    noise every call (seeded, so runs repeat).
-
-    We use the 1-D conditional UNet backbone here, not the original's causal transformer: the
-    comparison isolates the sampler.
-    """
-    return _load_shipped(path, SamplerConfig("ddpm", 100, 0.0), deterministic=False)
+def _cpu_copy(tensors: dict[str, torch.Tensor], dtype: torch.dtype | None = None) -> dict[str, torch.Tensor]:
+    """Detached CPU copies of a state dict (cast to ``dtype`` when given)."""
+    return {key: value.detach().cpu().to(dtype or value.dtype).clone() for key, value in tensors.items()}

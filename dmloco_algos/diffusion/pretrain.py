@@ -17,7 +17,7 @@ A run directory holds::
 Every random draw of the loop (batch indices, noise, diffusion steps) comes from one
 ``torch.Generator`` whose state is checkpointed, and the network is initialised from
 ``torch.manual_seed(seed)``: on one CPU thread a resumed run repeats the uninterrupted one
-bit for bit (``tests/test_diffusion.py`` checks it).
+bit for bit (``tests/test_diffusion_pretrain.py`` checks it).
 """
 
 from __future__ import annotations
@@ -29,13 +29,15 @@ import resource
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
 
+from dmloco_algos.common.manifest import is_shipped_path, record_artifact
 from dmloco_algos.diffusion.checkpoint import (
     FORMAT_VERSION,
+    POLICY_KIND,
     RUN_KIND,
     ObservationLayout,
     atomic_torch_save,
@@ -48,6 +50,10 @@ from dmloco_algos.diffusion.data import HistoryWindows, load_episodes, split_epi
 from dmloco_algos.diffusion.network import count_parameters
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_gym.io import atomic_write_json
+
+if TYPE_CHECKING:
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
 
 __all__ = ["EMA", "PretrainConfig", "cosine_with_warmup", "pretrain", "read_summary", "ship", "validation_loss"]
 
@@ -177,7 +183,7 @@ def pretrain(
     run.wall_time_s = wall_before + time.perf_counter() - started
     if val_set is not None and not math.isfinite(run.last_val_loss):
         run.last_val_loss = validation_loss(run.ema_policy, val_set, config)
-    policy_path = run.ema_policy.save(run_dir / "policy.pt", metadata=_metadata(run, config))
+    policy_path = run.ema_policy.save_checkpoint(run_dir / "policy.pt", metadata=_metadata(run, config))
     _write_summary(run, config, run_dir, train_set, val_set)
     return policy_path
 
@@ -196,9 +202,11 @@ def validation_loss(policy: DiffusionPolicy, windows: HistoryWindows, config: Pr
 def _windows(config: PretrainConfig) -> tuple[HistoryWindows, HistoryWindows | None]:
     episodes = [episode for name in config.dataset_ids for episode in load_episodes(name)]
     train_ids, val_ids = split_episodes(len(episodes), config.val_fraction, config.seed)
-    train = HistoryWindows([episodes[i] for i in train_ids], config.state_horizon, config.action_horizon)
+    train = HistoryWindows([episodes[i] for i in train_ids], config.history_length, config.action_horizon)
     val = (
-        HistoryWindows([episodes[i] for i in val_ids], config.state_horizon, config.action_horizon) if val_ids else None
+        HistoryWindows([episodes[i] for i in val_ids], config.history_length, config.action_horizon)
+        if val_ids
+        else None
     )
     return train, val
 
@@ -209,7 +217,7 @@ def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
     torch.manual_seed(config.seed)
     goal_dim = train_set.frames.shape[1] - train_set.state_dim
     layout = ObservationLayout(
-        train_set.state_dim, goal_dim, config.state_horizon, config.action_horizon, train_set.actions.shape[1]
+        train_set.state_dim, goal_dim, config.history_length, config.action_horizon, train_set.actions.shape[1]
     )
     if config.init_from:
         policy = _initial_policy(config, layout)
@@ -220,17 +228,9 @@ def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
     optimizer = torch.optim.AdamW(
         policy.network.parameters(), lr=config.learning_rate, betas=config.adam_betas, weight_decay=config.weight_decay
     )
-    ema_policy = DiffusionPolicy(
-        policy.observation_space,
-        policy.action_space,
-        ema.network,
-        policy.noise_scheduler,
-        policy.normalizer,
-        action_horizon=config.action_horizon,
-    )
     return _Run(
         policy=policy,
-        ema_policy=ema_policy.eval(),
+        ema_policy=policy.with_network(ema.network).eval(),  # shares the normalizer
         ema=ema,
         optimizer=optimizer,
         lr_scheduler=cosine_with_warmup(optimizer, config.warmup_steps, config.steps),
@@ -308,7 +308,7 @@ def _save_run(run: _Run, config: PretrainConfig, run_dir: Path) -> None:
     )
 
 
-def _log(run: _Run, writer: Any, bar: Any) -> None:
+def _log(run: _Run, writer: SummaryWriter, bar: tqdm) -> None:
     total, count = run.window
     mean = total / max(count, 1.0)
     lr = run.lr_scheduler.get_last_lr()[0]
@@ -358,13 +358,30 @@ def _finite_or_none(value: float) -> float | None:
     return value if math.isfinite(value) else None  # JSON has no NaN
 
 
-def ship(run_dir_or_checkpoint: str | Path, path: str | Path) -> Path:
-    """Write a run's EMA policy as a float16 checkpoint (for ``dmloco_algos/assets``)."""
+def ship(
+    run_dir_or_checkpoint: str | Path, path: str | Path, command: str = "", name: str = "dmloco-pretrained"
+) -> Path:
+    """Write a run's EMA policy as a float16 checkpoint (for ``dmloco_algos/assets``); a file shipped
+    into the package assets is recorded as the artifact ``name`` in the manifest, with ``command``."""
     source = Path(run_dir_or_checkpoint)
     if source.is_dir():
         source = source / "checkpoint.pt"
     policy = DiffusionPolicy.from_payload(read_policy_payload(source))
-    return atomic_torch_save(policy.checkpoint_payload(fp16=True, metadata=policy.metadata), path)
+    shipped = policy.save_checkpoint(path, fp16=True)
+    if is_shipped_path(shipped):
+        summary = source.parent / "summary.json"
+        wall_time_s = json.loads(summary.read_text())["wall_time_s"] if summary.exists() else None
+        record_artifact(
+            name,
+            shipped,
+            kind=POLICY_KIND,
+            steps=policy.metadata.get("step"),
+            wall_time_s=wall_time_s,
+            command=command or f"dmloco pretrain --run-dir {source.parent} --ship {path}",
+            format_version=FORMAT_VERSION,
+            dataset=policy.metadata.get("dataset"),
+        )
+    return shipped
 
 
 def read_summary(run_dir: str | Path) -> dict[str, Any]:

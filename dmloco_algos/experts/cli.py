@@ -3,26 +3,26 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import fields
+import json
 from pathlib import Path
 
+from dmloco_algos.common.config_cli import add_config_arguments, config_from_args
 from dmloco_gym.gaits import GAITS
+
+DEFAULT_RUNS = Path("runs/experts")
+"""A gait's run directory defaults to ``runs/experts/<gait>``."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``train-expert`` and ``ship-expert``."""
-    from dmloco_algos.experts.residual import ExpertConfig
+    from dmloco_algos.experts.config import ExpertConfig
 
     train = subparsers.add_parser("train-expert", help="train a gait expert with PPO (checkpointed, resumable)")
     train.add_argument("--gait", required=True, choices=GAITS)
     train.add_argument("--run-dir", type=Path, help="where checkpoints and logs go (default runs/experts/GAIT)")
     train.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
-    for f in fields(ExpertConfig):
-        if f.name in ("gait", "net_arch", "reward_scales"):
-            continue
-        default = ExpertConfig.__dataclass_fields__[f.name].default
-        train.add_argument(f"--{f.name.replace('_', '-')}", type=type(default), default=default)
+    add_config_arguments(train, ExpertConfig, skip=("gait", "net_arch", "reward_scales"))
     train.add_argument(
         "--reward-scale",
         action="append",
@@ -34,17 +34,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     ship = subparsers.add_parser("ship-expert", help="copy a trained run into the package with its manifest entry")
     ship.add_argument("--gait", required=True, choices=GAITS)
-    ship.add_argument("--run-dir", type=Path)
+    ship.add_argument("--run-dir", type=Path, help="the run to ship (default runs/experts/GAIT)")
     ship.add_argument("--evaluation", type=Path, help="evaluation JSON to record in the manifest")
     ship.set_defaults(run=run_ship_expert)
 
 
 def run_train_expert(args: argparse.Namespace) -> int:
-    from dmloco_algos.experts.residual import ExpertConfig, train_expert
+    from dmloco_algos.experts.config import ExpertConfig
+    from dmloco_algos.experts.training import train_expert
 
-    values = {f.name: getattr(args, f.name) for f in fields(ExpertConfig) if hasattr(args, f.name)}
-    config = ExpertConfig(**values, reward_scales=_parse_scales(args.reward_scale))
-    run_dir = args.run_dir or Path("runs/experts") / args.gait
+    config = config_from_args(ExpertConfig, args, reward_scales=_parse_scales(args.reward_scale))
+    run_dir = args.run_dir or DEFAULT_RUNS / args.gait
     path = train_expert(config, run_dir, resume=args.resume, progress=not args.no_progress)
     print(f"checkpoint: {path}")
     return 0
@@ -61,11 +61,9 @@ def _parse_scales(items: list[str]) -> dict[str, float]:
 
 
 def run_ship_expert(args: argparse.Namespace) -> int:
-    import json
-
-    from dmloco_algos.experts.residual import ship_expert
+    from dmloco_algos.experts.shipping import ship_expert
 
     evaluation = json.loads(args.evaluation.read_text()) if args.evaluation else None
-    path = ship_expert(args.gait, args.run_dir or Path("runs/experts") / args.gait, evaluation)
+    path = ship_expert(args.gait, args.run_dir or DEFAULT_RUNS / args.gait, evaluation)
     print(f"shipped {path}")
     return 0

@@ -18,8 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from dmloco_gym import gaits
-from dmloco_gym.envs.core import ANG_VEL_SCALE, ActionConfig
-from dmloco_gym.envs.core import PRIVILEGED_SLICES as P
+from dmloco_gym.envs.config import ActionConfig
+from dmloco_gym.envs.observation import ANG_VEL_SCALE, decode_phase
+from dmloco_gym.envs.observation import PRIVILEGED_SLICES as P
+from dmloco_gym.envs.observation import STATE_SLICES as S
+from dmloco_gym.gait_targets import nominal_foot_velocity, stance_progress, swing_profile, swing_progress
 from dmloco_gym.robots import aliengo
 from dmloco_gym.robots.kinematics import NOMINAL_FOOT_XY, leg_ik, leg_jacobian
 
@@ -53,10 +56,6 @@ class ReferenceController:
     history_length: int = 0
 
     def __post_init__(self) -> None:
-        table = [gaits.GAIT_TABLE[name] for name in gaits.GAITS]
-        self._duty = np.array([g.duty for g in table])
-        self._frequency = np.array([g.frequency for g in table])
-        self._swing = np.array([g.swing_height for g in table])
         self._flight = np.array([name in ("bound", "pronk") for name in gaits.GAITS])
         self._scales = self.action.scales()
         model = aliengo.build_model(visual=False)
@@ -73,49 +72,37 @@ class ReferenceController:
         targets = (joints + torque / self.kp).reshape(-1, aliengo.NUM_JOINTS)
         return np.clip((targets - aliengo.DEFAULT_POSE) / self._scales, -1.0, 1.0)
 
-    def foot_targets(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        """Desired foot positions (N, 4, 3) in the base frame."""
-        return self._plan(observation)[0]
-
     def _plan(self, observation: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Foot targets (N, 4, 3) and the vertical load each foot should carry (N, 4), N."""
         state, goal, privileged = (
             np.atleast_2d(observation[k]).astype(np.float64) for k in ("state", "goal", "privileged")
         )
-        gait = np.argmax(goal[:, 3:], axis=1)
-        command = goal[:, :3]
-        duty, frequency = self._duty[gait][:, None], self._frequency[gait][:, None]
-        phase = np.mod(np.arctan2(privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]]) / (2 * np.pi), 1.0)
+        command, gait = gaits.split_goal(goal)
+        duty, frequency = gaits.GAIT_DUTY[gait][:, None], gaits.GAIT_FREQUENCY[gait][:, None]
+        phase = decode_phase(privileged[:, P["phase_sin"]], privileged[:, P["phase_cos"]])
         base_vel = privileged[:, P["base_lin_vel"]]
-        gravity = state[:, 3:6]
+        gravity = state[:, S["projected_gravity"]]
 
         nominal = np.zeros((len(state), 4, 3))
         nominal[:, :, :2] = NOMINAL_FOOT_XY
-        # planar foot velocity relative to the trunk: v_xy + wz x r
-        foot_vel = np.stack(
-            [
-                command[:, None, 0] - command[:, None, 2] * nominal[:, :, 1],
-                command[:, None, 1] + command[:, None, 2] * nominal[:, :, 0],
-            ],
-            axis=-1,
-        )
+        # the stride sweeps the commanded foot velocity (v_xy + wz x r) over the stance time
         stance_time = duty / frequency
-        stride = self.stride_gain * foot_vel * stance_time[..., None]
+        stride = self.stride_gain * nominal_foot_velocity(command) * stance_time[..., None]
         feedback = self.velocity_gain * (base_vel[:, None, :2] - command[:, None, :2])
 
         in_stance = phase < duty
-        stance_progress = np.clip(phase / duty, 0.0, 1.0)
-        swing_progress = np.clip((phase - duty) / (1.0 - duty), 0.0, 1.0)
+        stance = stance_progress(phase, duty)
+        swing = swing_progress(phase, duty)
         # stance: from +stride/2 to -stride/2; swing: back to +stride/2 (+ feedback), smoothly
-        stance_offset = (0.5 - stance_progress)[..., None] * stride
-        blend = (0.5 - 0.5 * np.cos(np.pi * swing_progress))[..., None]
+        stance_offset = (0.5 - stance)[..., None] * stride
+        blend = (0.5 - 0.5 * np.cos(np.pi * swing))[..., None]
         swing_offset = (blend - 0.5) * stride + blend * feedback
         offset = np.where(in_stance[..., None], stance_offset, swing_offset)
 
-        height = self._swing[gait][:, None] * np.sin(np.pi * swing_progress) * ~in_stance
-        push = self.push_depth * self._flight[gait][:, None] * np.sin(np.pi * stance_progress) * in_stance
+        height = swing_profile(phase, duty, gaits.GAIT_SWING_HEIGHT[gait][:, None])
+        push = self.push_depth * self._flight[gait][:, None] * np.sin(np.pi * stance) * in_stance
         # level the trunk (PD on roll and pitch): extend the legs on the side that drops
-        rate = state[:, 0:3] / ANG_VEL_SCALE
+        rate = state[:, S["base_ang_vel"]] / ANG_VEL_SCALE
         tilt = -(gravity[:, None, 0] * nominal[:, :, 0] + gravity[:, None, 1] * nominal[:, :, 1])
         tilt_rate = rate[:, None, 1] * nominal[:, :, 0] - rate[:, None, 0] * nominal[:, :, 1]
         correction = (self.attitude_damping * tilt_rate - self.attitude_gain * tilt) * in_stance

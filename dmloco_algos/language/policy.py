@@ -46,6 +46,6 @@ class LanguagePolicy:
 
 def load_dmloco_lang() -> LanguagePolicy:
     """The shipped DMLoco-lang: the pretrained diffusion policy (DDIM-5) and the shipped encoder."""
-    from dmloco_algos.diffusion.policy import load_pretrained
+    from dmloco_algos.diffusion.loading import load_pretrained
 
     return LanguagePolicy(load_pretrained(), LanguageGoalEncoder.pretrained())

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from dmloco_gym.envs.config import AliengoConfig
+from dmloco_gym.envs.core import AliengoBatch
 from dmloco_gym.envs.spaces import action_space, check_actions, observation_space, validated_goal
 from dmloco_gym.robots import aliengo
 
@@ -85,14 +86,9 @@ class AliengoEnv(gym.Env):
         self.render_mode = render_mode
         self._size = (width, height)
         self._renderer = None
-        self.batch = self.config.make_batch(num_envs=1, num_threads=0)
+        self.batch = AliengoBatch(1, self.config, num_threads=0)
         self.observation_space = observation_space(self.config.privileged_obs)
         self.action_space = action_space()
-
-    @property
-    def task(self):
-        """The goal schedule of this env."""
-        return self.config.task_object
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode. ``options``: ``{"gait": name, "command": (vx, vy, wz)}`` pin the first

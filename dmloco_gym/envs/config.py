@@ -8,10 +8,26 @@ from typing import Any
 
 import numpy as np
 
-from dmloco_gym.envs.core import ActionConfig, AliengoBatch
 from dmloco_gym.randomization import DomainRandomization
 from dmloco_gym.robots import aliengo
 from dmloco_gym.tasks import Task, TransitionTask, make_task
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """How an action becomes PD joint targets.
+
+    ``target = DEFAULT_POSE + action_scale * action``, with the hip abduction joints' scale
+    multiplied by ``hip_scale``. Actions are clipped to ``[-1, 1]``.
+    """
+
+    action_scale: float = 1.0
+    hip_scale: float = 0.5
+
+    def scales(self) -> np.ndarray:
+        """Radians of joint target per unit of action, (12,) in joint order."""
+        per_leg = np.array([self.hip_scale, 1.0, 1.0]) * self.action_scale
+        return np.tile(per_leg, 4)
 
 
 @dataclass(frozen=True)
@@ -64,6 +80,13 @@ class AliengoConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}={value} must be a positive number")
         object.__setattr__(self, "_task", self._make_task())
+        phase = self.initial_phase
+        if phase is not None and not (np.isfinite(phase) and 0.0 <= phase < 1.0):
+            raise ValueError(f"initial_phase={phase} must be in [0, 1) or None (random)")
+        for name in ("kp", "kd"):
+            gain = getattr(self, name)
+            if not (np.isfinite(gain) and gain >= 0):
+                raise ValueError(f"{name}={gain} must be a finite, non-negative gain")
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> AliengoConfig:
@@ -89,21 +112,18 @@ class AliengoConfig:
 
     @property
     def task_object(self) -> Task:
+        """The goal schedule that ``task`` names (or ``task`` itself when it is a :class:`Task`)."""
         return self._task
 
-    def make_batch(self, num_envs: int, num_threads: int = 0) -> AliengoBatch:
-        """The simulation core for ``num_envs`` robots."""
-        randomization = (self.randomization or DomainRandomization()) if self.randomize else None
-        return AliengoBatch(
-            num_envs,
-            self._task,
-            reward=self.reward,
-            reward_scales=self.reward_scales,
-            randomization=randomization,
-            kp=self.kp,
-            kd=self.kd,
-            action=ActionConfig(self.action_scale, self.hip_scale),
-            privileged_obs=self.privileged_obs,
-            num_threads=num_threads,
-            initial_phase=self.initial_phase,
-        )
+    @property
+    def action(self) -> ActionConfig:
+        """The action-to-target mapping of ``action_scale`` and ``hip_scale``."""
+        return ActionConfig(self.action_scale, self.hip_scale)
+
+    @property
+    def episode_randomization(self) -> DomainRandomization:
+        """The ranges each episode draws from: ``randomization`` (or the default ranges) when
+        ``randomize``, else the nominal robot."""
+        if not self.randomize:
+            return DomainRandomization.nominal()
+        return self.randomization or DomainRandomization()

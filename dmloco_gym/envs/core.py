@@ -12,252 +12,35 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Any
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from dmloco_gym import gaits
-from dmloco_gym.math import projected_gravity, world_to_yaw_frame, yaw_from_quat
-from dmloco_gym.randomization import MAX_DELAY_STEPS, DomainRandomization, apply_to_model
+from dmloco_gym.envs.config import AliengoConfig
+from dmloco_gym.envs.observation import (
+    ANG_VEL_SCALE,
+    FOOT_FORCE_SCALE,
+    JOINT_VEL_SCALE,
+    OBS_BOUND,
+    STATE_NOISE,
+    STATE_SIZE,
+    encode_phase,
+)
+from dmloco_gym.envs.termination import TerminationReason, diverged, reason_messages, termination_reasons
+from dmloco_gym.gaits import GAIT_FREQUENCY, make_goals
+from dmloco_gym.quantities import GaitClock, StepQuantities
+from dmloco_gym.randomization import MAX_DELAY_STEPS, apply_to_model
 from dmloco_gym.rewards import compute_rewards, resolve_scales
 from dmloco_gym.robots import aliengo
-from dmloco_gym.robots.kinematics import NOMINAL_FOOT_XY
-from dmloco_gym.tasks import EpisodeGoals, Task
+from dmloco_gym.tasks import GoalSchedule
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 """Physics state layout: time, qpos (19), qvel (18)."""
 CONTROL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
-
-# Observation scales (legged_gym / the authors' code).
-ANG_VEL_SCALE: float = 0.25
-JOINT_VEL_SCALE: float = 0.05
-
-STATE_SIZE: int = 3 + 3 + 12 + 12 + 12
-"""``state``: base angular velocity x0.25 (3), projected gravity (3), joint position - default
-(12), joint velocity x0.05 (12), last action (12)."""
-PRIVILEGED_SLICES: dict[str, slice] = {
-    "base_lin_vel": slice(0, 3),
-    "base_height": slice(3, 4),
-    "foot_contact": slice(4, 8),
-    "foot_force": slice(8, 12),
-    "phase_sin": slice(12, 16),
-    "phase_cos": slice(16, 20),
-    "desired_contact": slice(20, 24),
-}
-"""Where each quantity sits in the ``privileged`` observation."""
-PRIVILEGED_SIZE: int = 24
-"""``privileged``: base linear velocity in the base frame (3, m/s), base height (1, m), foot
-contacts (4, 0/1), foot normal forces / 100 N (4), sin and cos of the foot phases (8), desired
-contacts (4)."""
-
-# Uniform observation noise at obs_noise = 1 (on the scaled state, legged_gym's levels).
-STATE_NOISE: np.ndarray = np.concatenate(
-    [
-        np.full(3, 0.2 * ANG_VEL_SCALE),
-        np.full(3, 0.05),
-        np.full(12, 0.01),
-        np.full(12, 1.5 * JOINT_VEL_SCALE),
-        np.zeros(12),
-    ]
-)
-
-OBS_BOUND: float = 100.0
-"""``state`` and ``privileged`` entries are clipped to +-OBS_BOUND (reached only in a crash)."""
-
-FALL_TILT: float = 1.0
-"""A fall: trunk tilted more than this many radians from upright."""
-FALL_HEIGHT: float = 0.2
-"""A fall: base lower than this many metres."""
-MAX_JOINT_SPEED: float = 100.0
-"""A joint faster than this (rad/s) means the simulation diverged."""
-FOOT_CONTACT_FORCE: float = 1.0
-"""A foot is in contact when its normal force exceeds this many newtons."""
-
-TERMINATION_REASONS: tuple[str, ...] = (
-    "",
-    "fall: trunk, hip or thigh touched the ground",
-    "fall: trunk tilted past 1.0 rad",
-    "fall: base below 0.2 m",
-    "diverged: non-finite simulation state",
-    "diverged: MuJoCo reset an unstable simulation",
-)
-"""``info["termination_reason"]`` values; the empty string means none."""
-_REASON_ARRAY = np.array(TERMINATION_REASONS, dtype=object)
-
-
-@dataclass(frozen=True)
-class ActionConfig:
-    """How an action becomes PD joint targets.
-
-    ``target = DEFAULT_POSE + action_scale * action``, with the hip abduction joints' scale
-    multiplied by ``hip_scale``. Actions are clipped to ``[-1, 1]``.
-    """
-
-    action_scale: float = 1.0
-    hip_scale: float = 0.5
-
-    def scales(self) -> np.ndarray:
-        per_leg = np.array([self.hip_scale, 1.0, 1.0]) * self.action_scale
-        return np.tile(per_leg, 4)
-
-
-class StepQuantities:
-    """Physical quantities of one control step for all robots, computed on first use.
-
-    Reward terms, terminations, observations and info read these; a term that is switched off
-    never triggers the computation of what only it needs.
-    """
-
-    def __init__(
-        self,
-        batch: AliengoBatch,
-        state: np.ndarray,
-        sensordata: np.ndarray,
-        action: np.ndarray,
-        previous_action: np.ndarray,
-    ) -> None:
-        self.num_envs = state.shape[0]
-        self.state, self.sensordata = state, sensordata
-        self.action, self.previous_action = action, previous_action
-        self.command = batch.command
-        self.gait = batch.gait
-        self.foot_phase = batch.foot_phase()
-        self.duty = batch.duty
-        self.swing_height_max = batch.swing_height
-        self.gait_frequency = batch.frequency
-        self.soft_joint_limits = batch.soft_joint_limits
-        self.fallen = np.zeros(self.num_envs, dtype=bool)  # set by the batch after termination checks
-        self._slices = aliengo.SENSOR_SLICES
-
-    def _sensor(self, name: str) -> np.ndarray:
-        return self.sensordata[:, self._slices[name]]
-
-    @cached_property
-    def qpos(self) -> np.ndarray:
-        return self.state[:, 1 : 1 + 19]
-
-    @cached_property
-    def qvel(self) -> np.ndarray:
-        return self.state[:, 20 : 20 + 18]
-
-    @cached_property
-    def base_lin_vel(self) -> np.ndarray:
-        """Base linear velocity in the base frame, m/s (N, 3)."""
-        return self._sensor("base_linvel")
-
-    @cached_property
-    def base_ang_vel(self) -> np.ndarray:
-        """Base angular velocity in the base frame, rad/s (N, 3)."""
-        return self._sensor("base_gyro")
-
-    @cached_property
-    def projected_gravity(self) -> np.ndarray:
-        """Unit gravity direction in the base frame (N, 3); (0, 0, -1) when level."""
-        return projected_gravity(self.qpos[:, 3:7])
-
-    @cached_property
-    def base_height(self) -> np.ndarray:
-        return self.qpos[:, 2]
-
-    @cached_property
-    def joint_pos(self) -> np.ndarray:
-        return self.qpos[:, 7:]
-
-    @cached_property
-    def joint_vel(self) -> np.ndarray:
-        return self.qvel[:, 6:]
-
-    @cached_property
-    def torques(self) -> np.ndarray:
-        start = self._slices[f"{aliengo.JOINT_NAMES[0]}_torque"].start
-        return self.sensordata[:, start : start + aliengo.NUM_JOINTS]
-
-    @cached_property
-    def foot_contact_data(self) -> np.ndarray:
-        """(N, 4, 4): found, world force x, y, z per foot."""
-        start = self._slices[f"{gaits.FEET[0]}_contact"].start
-        return self.sensordata[:, start : start + 16].reshape(-1, 4, 4)
-
-    @cached_property
-    def foot_force(self) -> np.ndarray:
-        """Normal (vertical) ground force on each foot, N (N, 4)."""
-        return np.abs(self.foot_contact_data[:, :, 3])
-
-    @cached_property
-    def foot_contact(self) -> np.ndarray:
-        """Whether each foot presses on the ground (N, 4) bool."""
-        return self.foot_force > FOOT_CONTACT_FORCE
-
-    @cached_property
-    def foot_pos_world(self) -> np.ndarray:
-        start = self._slices[f"{gaits.FEET[0]}_pos"].start
-        return self.sensordata[:, start : start + 12].reshape(-1, 4, 3)
-
-    @cached_property
-    def foot_vel_world(self) -> np.ndarray:
-        start = self._slices[f"{gaits.FEET[0]}_vel"].start
-        return self.sensordata[:, start : start + 12].reshape(-1, 4, 3)
-
-    @cached_property
-    def foot_pos_heading(self) -> np.ndarray:
-        """Foot positions relative to the base, in the heading (yaw-only) frame (N, 4, 3)."""
-        relative = self.foot_pos_world - self.qpos[:, None, :3]
-        return world_to_yaw_frame(yaw_from_quat(self.qpos[:, 3:7]), relative)
-
-    @cached_property
-    def ground_contacts(self) -> np.ndarray:
-        """(N, len(FALL_BODIES)) bool: trunk, hips, thighs touching the ground."""
-        start = self._slices[f"{aliengo.FALL_BODIES[0]}_ground"].start
-        return self.sensordata[:, start : start + len(aliengo.FALL_BODIES)] > 0.5
-
-    @cached_property
-    def calf_contacts(self) -> np.ndarray:
-        start = self._slices[f"{aliengo.COLLISION_BODIES[0]}_ground"].start
-        return self.sensordata[:, start : start + len(aliengo.COLLISION_BODIES)] > 0.5
-
-    @cached_property
-    def desired_contact(self) -> np.ndarray:
-        """The gait's smoothed stance indicator per foot (N, 4) in [0, 1]."""
-        return gaits.desired_contact(self.foot_phase, self.duty[:, None])
-
-    @cached_property
-    def raibert_targets(self) -> np.ndarray:
-        """Raibert-heuristic planar foot targets in the heading frame (N, 4, 2)."""
-        return raibert_targets(self.command, self.foot_phase, self.gait_frequency)
-
-    @cached_property
-    def swing_height_targets(self) -> np.ndarray:
-        """Foot height profile: a half sine over the swing, up to the gait's swing height (N, 4)."""
-        return swing_profile(self.foot_phase, self.duty[:, None], self.swing_height_max[:, None]) + FOOT_RADIUS
-
-
-FOOT_RADIUS: float = 0.0265
-"""Radius of the foot spheres, metres: the height of a foot centre standing on the ground."""
-
-
-def swing_profile(foot_phase: np.ndarray, duty: np.ndarray, height: np.ndarray) -> np.ndarray:
-    """Swing height above the ground: 0 in stance, a half sine of ``height`` over the swing."""
-    phase = np.mod(foot_phase, 1.0)
-    progress = np.clip((phase - duty) / (1.0 - duty), 0.0, 1.0)
-    return np.where(phase >= duty, height * np.sin(np.pi * progress), 0.0)
-
-
-def raibert_targets(command: np.ndarray, foot_phase: np.ndarray, frequency: np.ndarray) -> np.ndarray:
-    """Planar foot targets (N, 4, 2): nominal stance shifted along the commanded foot velocity.
-
-    ``offset = (|1 - 2 phase| - 0.5) * v_foot / (2 f)``: half a stride ahead at touch-down, half
-    behind at lift-off (Walk-These-Ways), where ``v_foot = v_xy + wz x r_nominal``.
-    """
-    shift = (np.abs(1.0 - 2.0 * np.mod(foot_phase, 1.0)) - 0.5) * (0.5 / frequency[:, None])
-    vx = command[:, None, 0] - command[:, None, 2] * NOMINAL_FOOT_XY[None, :, 1]
-    vy = command[:, None, 1] + command[:, None, 2] * NOMINAL_FOOT_XY[None, :, 0]
-    targets = np.broadcast_to(NOMINAL_FOOT_XY, (command.shape[0], 4, 2)).copy()
-    targets[:, :, 0] += shift * vx
-    targets[:, :, 1] += shift * vy
-    return targets
+SOFT_LIMIT_FRACTION: float = 0.9
+"""``joint_limits`` penalises joint positions past this fraction of each joint's range."""
 
 
 @dataclass
@@ -274,47 +57,23 @@ class AliengoBatch:
     """N Aliengo robots simulated and observed together.
 
     :param num_envs: number of robots.
-    :param task: draws each episode's goals.
-    :param reward: reward preset, ``"tracking"`` (the paper's finetuning reward) or ``"gait"``.
-    :param reward_scales: overrides of the preset's scales; 0 removes a term.
-    :param randomization: per-episode ranges, or ``None`` for the nominal robot.
-    :param kp: nominal PD stiffness.
-    :param kd: nominal PD damping.
-    :param action: action-to-target mapping.
-    :param privileged_obs: add the ``privileged`` key to observations.
+    :param config: the env options (goal schedule, reward, randomization, gains, action mapping,
+        observation keys, initial gait phase), validated by :class:`AliengoConfig`.
     :param num_threads: rollout threads; 0 steps on the calling thread.
-    :param initial_phase: gait clock phase at reset, in [0, 1); ``None`` draws it U(0, 1).
     """
 
-    def __init__(
-        self,
-        num_envs: int,
-        task: Task,
-        reward: str = "tracking",
-        reward_scales: Mapping[str, float] | None = None,
-        randomization: DomainRandomization | None = None,
-        kp: float = aliengo.KP,
-        kd: float = aliengo.KD,
-        action: ActionConfig = ActionConfig(),
-        privileged_obs: bool = False,
-        num_threads: int = 0,
-        initial_phase: float | None = 0.0,
-    ) -> None:
+    def __init__(self, num_envs: int, config: AliengoConfig, num_threads: int = 0) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs={num_envs} must be at least 1")
-        if initial_phase is not None and not (np.isfinite(initial_phase) and 0.0 <= initial_phase < 1.0):
-            raise ValueError(f"initial_phase={initial_phase} must be in [0, 1) or None (random)")
-        self.initial_phase = initial_phase
-        for name, gain in (("kp", kp), ("kd", kd)):
-            if not (np.isfinite(gain) and gain >= 0):
-                raise ValueError(f"{name}={gain} must be a finite, non-negative gain")
         self.num_envs = num_envs
-        self.task = task
-        self.scales = resolve_scales(reward, reward_scales)
-        self.randomization = randomization or DomainRandomization.nominal()
-        self.kp, self.kd = kp, kd
-        self.action_scales = action.scales()
-        self.privileged_obs = privileged_obs
+        self.config = config
+        self.task = config.task_object
+        self.initial_phase = config.initial_phase
+        self.scales = resolve_scales(config.reward, config.reward_scales)
+        self.randomization = config.episode_randomization
+        self.kp, self.kd = config.kp, config.kd
+        self.action_scales = config.action.scales()
+        self.privileged_obs = config.privileged_obs
 
         self.nominal_model = aliengo.build_model(visual=False)
         self.models = [aliengo.build_model(visual=False) for _ in range(num_envs)]
@@ -325,11 +84,7 @@ class AliengoBatch:
         self.sensordata = np.zeros((num_envs, self.nominal_model.nsensordata))
         self._out_state = np.zeros((num_envs, aliengo.DECIMATION, nstate))
         self._out_sensor = np.zeros((num_envs, aliengo.DECIMATION, self.nominal_model.nsensordata))
-        limits = self.nominal_model.jnt_range[1:]
-        middle, half = limits.mean(axis=1), 0.5 * (limits[:, 1] - limits[:, 0])
-        # thigh joints are unlimited in the model; give them a wide soft range
-        half = np.where(half > 0, half, np.pi)
-        self.soft_joint_limits = (middle - 0.9 * half, middle + 0.9 * half)
+        self.soft_joint_limits = _soft_joint_limits(self.nominal_model)
 
         n = num_envs
         self.command = np.zeros((n, 3))
@@ -349,33 +104,24 @@ class AliengoBatch:
             key: np.zeros((n, 3) if key == "com_offset" else n) for key in self.randomization.as_dict()
         }
         self.termination_reason = np.zeros(n, dtype=np.int64)
-        self._gait_tables()
         self.quantities: StepQuantities | None = None
         self._observation: dict[str, np.ndarray] | None = None
-
-    def _gait_tables(self) -> None:
-        table = [gaits.GAIT_TABLE[name] for name in gaits.GAITS]
-        self._offsets = np.array([g.offsets for g in table])
-        self._frequency = np.array([g.frequency for g in table])
-        self._duty = np.array([g.duty for g in table])
-        self._swing = np.array([g.swing_height for g in table])
 
     # -- gait clock -------------------------------------------------------------------------
     @property
     def frequency(self) -> np.ndarray:
-        return self._frequency[self.gait]
+        """(N,) step frequency of each robot's commanded gait, Hz."""
+        return GAIT_FREQUENCY[self.gait]
 
-    @property
-    def duty(self) -> np.ndarray:
-        return self._duty[self.gait]
+    def clock(self) -> GaitClock:
+        """Each robot's goal and gait clock now."""
+        return GaitClock.at(self.command.copy(), self.gait.copy(), self.phase)
 
-    @property
-    def swing_height(self) -> np.ndarray:
-        return self._swing[self.gait]
-
-    def foot_phase(self) -> np.ndarray:
-        """Phase of each foot in [0, 1) (N, 4): the gait clock plus the gait's offsets."""
-        return np.mod(self.phase[:, None] + self._offsets[self.gait], 1.0)
+    def _quantities(self, previous_action: np.ndarray) -> StepQuantities:
+        """What the current state, sensors and goals measure (``self.action`` is the step's action)."""
+        return StepQuantities(
+            self.state, self.sensordata, self.action, previous_action, self.clock(), self.soft_joint_limits
+        )
 
     # -- goals ------------------------------------------------------------------------------
     def set_goal(self, index: int, command: Sequence[float], gait: int) -> None:
@@ -411,7 +157,7 @@ class AliengoBatch:
         apply_to_model(self.models[i], self.nominal_model, values, self.kp, self.kd)
         for key, value in values.items():
             self.randomization_values[key][i] = value
-        goals: EpisodeGoals = self.task.sample(rng, options)
+        goals: GoalSchedule = self.task.sample(rng, options)
         self.set_goal(i, goals.command, goals.gait)
         self._pending[i] = list(goals.changes)
         self._next_change[i] = goals.changes[0].step if goals.changes else np.iinfo(np.int64).max
@@ -463,41 +209,29 @@ class AliengoBatch:
         self.step_count += 1
         self.phase = np.mod(self.phase + self.frequency * aliengo.CONTROL_DT, 1.0)
 
-        q = StepQuantities(self, self.state, self.sensordata, action, previous_action)
-        self.termination_reason = self._termination_reasons(q)
-        terminated = self.termination_reason > 0
+        q = self._quantities(previous_action)
+        self.termination_reason = termination_reasons(q, self.step_count)
+        terminated = self.termination_reason > TerminationReason.NONE
         q.fallen = terminated
-        diverged = self.termination_reason >= 4
-        if diverged.any():
-            self._sanitize(q, diverged)
+        broken = diverged(self.termination_reason)
+        if broken.any():
+            self._sanitize(broken)
         reward, terms = compute_rewards(q, self.scales)
         self.quantities = q
         self._apply_goal_changes()
         self._refresh_observation(None)
         return StepResult(self._observation, reward, terminated, terms)
 
-    def _termination_reasons(self, q: StepQuantities) -> np.ndarray:
-        reasons = np.zeros(self.num_envs, dtype=np.int64)
-        expected_time = self.step_count * aliengo.CONTROL_DT
-        finite = np.isfinite(self.state).all(axis=1) & np.isfinite(self.sensordata).all(axis=1)
-        unstable = (np.abs(self.state[:, 0] - expected_time) > 1e-6) | (
-            np.abs(np.nan_to_num(q.joint_vel, nan=0.0)).max(axis=1) > MAX_JOINT_SPEED
-        )
-        with np.errstate(invalid="ignore"):
-            reasons[q.base_height < FALL_HEIGHT] = 3
-            reasons[q.projected_gravity[:, 2] > -np.cos(FALL_TILT)] = 2
-            reasons[q.ground_contacts.any(axis=1)] = 1
-        reasons[unstable] = 5
-        reasons[~finite] = 4
-        return reasons
+    def _sanitize(self, rows: np.ndarray) -> None:
+        """Overwrite diverged robots' state and sensors with the reset state, in place.
 
-    def _sanitize(self, q: StepQuantities, rows: np.ndarray) -> None:
-        """Replace a diverged robot's numbers by its reset state so nothing non-finite escapes."""
+        The step's :class:`StepQuantities` share these arrays, so what is measured from now on
+        (rewards, observation) reads the safe values; the quantities the termination checks
+        already computed (projected gravity, ground contacts) keep the diverged step's values.
+        """
         safe = np.concatenate([[0.0], aliengo.default_qpos(), np.zeros(self.nominal_model.nv)])
         self.state[rows] = safe
         self.sensordata[rows] = 0.0
-        q.__init__(self, self.state, self.sensordata, q.action, q.previous_action)
-        q.fallen = self.termination_reason > 0
 
     # -- observation ------------------------------------------------------------------------
     def _refresh_observation(self, rows: np.ndarray | None) -> None:
@@ -505,7 +239,7 @@ class AliengoBatch:
         if rows is None:
             q = self.quantities
         else:
-            q = StepQuantities(self, self.state, self.sensordata, self.action, self.action)
+            q = self._quantities(self.action)
         state = np.concatenate(
             [
                 q.base_ang_vel * ANG_VEL_SCALE,
@@ -517,10 +251,7 @@ class AliengoBatch:
             axis=1,
         )
         state = self._corrupt(state, rows)
-        goal = np.zeros((self.num_envs, gaits.GOAL_SIZE))
-        goal[:, :3] = self.command
-        goal[np.arange(self.num_envs), 3 + self.gait] = 1.0
-        observation = {"state": _bounded(state), "goal": goal.astype(np.float32)}
+        observation = {"state": _bounded(state), "goal": make_goals(self.command, self.gait)}
         if self.privileged_obs:
             observation["privileged"] = _bounded(self._privileged(q))
         if rows is None or self._observation is None:
@@ -557,15 +288,15 @@ class AliengoBatch:
         return self._obs_history[np.arange(self.num_envs), self._obs_delay]
 
     def _privileged(self, q: StepQuantities) -> np.ndarray:
-        angle = 2 * np.pi * q.foot_phase
+        phase_sin, phase_cos = encode_phase(q.foot_phase)
         return np.concatenate(
             [
                 q.base_lin_vel,
                 q.base_height[:, None],
                 q.foot_contact.astype(np.float64),
-                q.foot_force / 100.0,
-                np.sin(angle),
-                np.cos(angle),
+                q.foot_force / FOOT_FORCE_SCALE,
+                phase_sin,
+                phase_cos,
                 q.desired_contact,
             ],
             axis=1,
@@ -590,9 +321,18 @@ class AliengoBatch:
             "gait_phase": q.foot_phase.copy(),
             "desired_contact": q.desired_contact.copy(),
             "step": self.step_count.copy(),
-            "termination_reason": _REASON_ARRAY[self.termination_reason],
+            "termination_reason": reason_messages(self.termination_reason),
             "randomization": {key: value.copy() for key, value in self.randomization_values.items()},
         }
+
+
+def _soft_joint_limits(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) joint positions (12,), rad: SOFT_LIMIT_FRACTION of each joint's range about its middle."""
+    limits = model.jnt_range[1:]
+    middle, half = limits.mean(axis=1), 0.5 * (limits[:, 1] - limits[:, 0])
+    # thigh joints are unlimited in the model; give them a wide soft range
+    half = np.where(half > 0, half, np.pi)
+    return middle - SOFT_LIMIT_FRACTION * half, middle + SOFT_LIMIT_FRACTION * half
 
 
 def _bounded(values: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from gymnasium import spaces
 
-from dmloco_gym.envs.core import OBS_BOUND, PRIVILEGED_SIZE, STATE_SIZE
+from dmloco_gym.envs.observation import OBS_BOUND, PRIVILEGED_SIZE, STATE_SIZE
 from dmloco_gym.gaits import COMMAND_RANGES, GAITS, resolve_gait, validate_command
 from dmloco_gym.robots import aliengo
 

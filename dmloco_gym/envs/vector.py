@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from dmloco_gym.envs.aliengo_env import AliengoEnv, index_info
 from dmloco_gym.envs.config import AliengoConfig
+from dmloco_gym.envs.core import AliengoBatch
 from dmloco_gym.envs.spaces import action_space, check_actions, observation_space, validated_goal
 from dmloco_gym.robots import aliengo
 
@@ -56,7 +57,7 @@ class AliengoVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
         threads = min(num_envs, os.cpu_count() or 1) if num_threads is None else num_threads
-        self.batch = self.config.make_batch(num_envs, num_threads=threads)
+        self.batch = AliengoBatch(num_envs, self.config, num_threads=threads)
         self.render_mode = render_mode
         self._renderer = None
         self.single_observation_space = observation_space(self.config.privileged_obs)

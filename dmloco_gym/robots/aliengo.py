@@ -30,6 +30,10 @@ DEFAULT_POSE: np.ndarray = np.array(
 )
 SPAWN_HEIGHT: float = 0.43
 """Base height at reset, metres."""
+FOOT_RADIUS: float = 0.0265
+"""Radius of the foot spheres, metres: the height of a foot centre standing on the ground."""
+FOOT_CONTACT_FORCE: float = 1.0
+"""A foot is in contact when its normal force exceeds this many newtons."""
 
 KP: float = 40.0
 """Default PD stiffness, N m / rad."""

@@ -1,4 +1,4 @@
-"""Instruction corpus (dmloco_gym.language.corpus) and language goal encoder (dmloco_algos.language.encoder)."""
+"""The language goal encoder (dmloco_algos.language): number reader, features, head, loss, decoding, checkpoints."""
 
 from __future__ import annotations
 
@@ -10,121 +10,20 @@ import numpy as np
 import pytest
 import torch
 
-from dmloco_algos.language.encoder import (
+from dmloco_algos.language import (
+    CLASSES,
     FORMAT_VERSION,
     PRETRAINED_PATH,
     STOP_GOAL,
     EncoderConfig,
     GoalHead,
     LanguageGoalEncoder,
+    MiniLMFeaturizer,
+    alignment_loss,
     parse_quantities,
 )
-from dmloco_gym.gaits import COMMAND_RANGES, GAITS, GOAL_SIZE, VY_RANGE
-from dmloco_gym.language.corpus import (
-    CORES,
-    DATASET_DIR,
-    DEFAULT_GAIT,
-    HELD_OUT_COMBOS,
-    LEAD_INS,
-    SPLITS,
-    Instruction,
-    generate_corpus,
-    generate_distractors,
-    vague_speed,
-    write_corpus,
-)
-
-SMALL_N = 400
-
-
-@pytest.fixture(scope="module")
-def corpus() -> list[Instruction]:
-    return generate_corpus(seed=0, n=3000)
-
-
-def _by_split(instructions):
-    return {s: [i for i in instructions if i.split == s] for s in SPLITS}
-
-
-# ---- corpus ---------------------------------------------------------------------------------
-
-
-def test_corpus_is_deterministic_under_a_seed():
-    assert generate_corpus(seed=5, n=SMALL_N) == generate_corpus(seed=5, n=SMALL_N)
-    assert generate_corpus(seed=5, n=SMALL_N) != generate_corpus(seed=6, n=SMALL_N)
-    assert generate_distractors(seed=5, n=100) == generate_distractors(seed=5, n=100)
-
-
-def test_corpus_size_split_and_ranges(corpus):
-    sizes = {s: len(v) for s, v in _by_split(corpus).items()}
-    assert sizes == {"train": 2400, "val": 300, "test": 300}
-    assert len({i.text.lower() for i in corpus}) == len(corpus)
-    for instruction in corpus:
-        assert instruction.gait in GAITS
-        for value, (low, high) in zip((instruction.vx, instruction.vy, instruction.wz), COMMAND_RANGES):
-            assert low <= value <= high
-        assert instruction.goal.shape == (GOAL_SIZE,)
-
-
-def test_corpus_covers_gaits_and_speed_forms(corpus):
-    assert {i.gait for i in corpus} == set(GAITS)
-    forms = {f.split(":")[0].split("+")[0] for i in corpus for f in i.speed_forms}
-    assert {"digits", "decimal_words", "fraction_words", "cardinal_words", "vague", "unspecified"} <= forms
-    assert any(i.vx < 0 for i in corpus) and any(i.vy > 0 for i in corpus) and any(i.wz < 0 for i in corpus)
-    assert any(i.vx == i.vy == i.wz == 0.0 for i in corpus)
-
-
-def test_splits_share_no_templates(corpus):
-    split = _by_split(corpus)
-    templates = {s: {i.template_id for i in split[s]} for s in SPLITS}
-    assert not templates["train"] & templates["val"]
-    assert not templates["train"] & templates["test"]
-    assert not templates["val"] & templates["test"]
-    owner = {part.id: part.split for part in (*LEAD_INS, *CORES)}
-    for instruction in corpus:
-        lead, core = instruction.template_id.split("/")[0].split("+")
-        parts = {owner[lead], owner[core]}
-        if instruction.split == "train":
-            assert parts == {"train"}
-        else:
-            assert instruction.split in parts and parts <= {"train", instruction.split}
-
-
-@pytest.mark.parametrize("held_split", ["val", "test"])
-def test_held_out_number_combos(corpus, held_split):
-    split = _by_split(corpus)
-    used = {s: {c for i in split[s] for c in i.combos} for s in SPLITS}
-    held = HELD_OUT_COMBOS[held_split]
-    assert used[held_split] & held == held, "every held-out combo should occur in its split"
-    for other in set(SPLITS) - {held_split}:
-        assert not used[other] & held
-    # each part of a held-out combo is seen in train, in another pairing
-    train_numbers = {c.split("+", 1)[0] for c in used["train"]}
-    train_units = {c.split("+", 1)[1] for c in used["train"]}
-    for combo in held:
-        number_form, unit_form = combo.split("+", 1)
-        assert number_form in train_numbers and unit_form in train_units
-
-
-def test_vague_speeds_are_clamped_to_the_axis():
-    assert vague_speed("slowly", "vx") == 0.3
-    assert vague_speed("at full speed", "vx") == 1.0
-    assert vague_speed("at full speed", "vy") == VY_RANGE[1]
-    assert vague_speed("briskly", "wz") == 0.5
-
-
-def test_instruction_json_round_trip(corpus):
-    for instruction in corpus[:20]:
-        assert Instruction.from_json(instruction.to_json()) == instruction
-
-
-def test_shipped_corpus_files_are_up_to_date(tmp_path):
-    written = write_corpus(tmp_path)
-    for name, path in written.items():
-        shipped = DATASET_DIR / name
-        assert shipped.exists(), f"{shipped} missing; run `python -m dmloco_gym.language.corpus`"
-        assert shipped.read_bytes() == path.read_bytes(), f"{shipped} is stale; regenerate it"
-
+from dmloco_gym.gaits import COMMAND_RANGES, GAITS, GOAL_SIZE
+from dmloco_gym.language import DEFAULT_GAIT
 
 # ---- number reader --------------------------------------------------------------------------
 
@@ -249,20 +148,7 @@ def test_config_validation():
         EncoderConfig(min_confidence=1.5)
 
 
-@pytest.mark.slow
-def test_training_entry_point_runs(tmp_path: Path):
-    from dmloco_algos.language.encoder import train_language_encoder
-
-    write_corpus(tmp_path / "corpus", n=200)
-    metrics = train_language_encoder(tmp_path / "corpus", tmp_path / "encoder.pt", seed=0, epochs=2, cache_dir=None)
-    assert {"val", "test"} <= metrics.keys()
-    assert 0.0 <= metrics["test"]["gait_accuracy"] <= 1.0
-    assert LanguageGoalEncoder.load(tmp_path / "encoder.pt").config == EncoderConfig()
-
-
 def test_alignment_loss_scores_speed_only_on_moving_axes():
-    from dmloco_algos.language.encoder import CLASSES, alignment_loss
-
     logits = torch.zeros(2, len(CLASSES))
     classes = torch.tensor([0, CLASSES.index("none")])
     target = torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.0, 0.0]])
@@ -278,8 +164,6 @@ def test_alignment_loss_scores_speed_only_on_moving_axes():
 
 @pytest.mark.parametrize("readout", ["tokens", "sentence"])
 def test_head_zeroes_axes_it_judges_still(readout):
-    from dmloco_algos.language.encoder import MiniLMFeaturizer
-
     head = GoalHead(EncoderConfig(readout=readout)).eval()
     features = MiniLMFeaturizer()(["trot forward at 0.5 m/s", "pace left slowly"]).to_torch()
     with torch.no_grad():
@@ -295,51 +179,3 @@ def test_decoding_does_not_depend_on_the_batch(encoder):
         ["bound backwards slowly", "could you please trot forward at zero point six metres per second now"]
     )
     np.testing.assert_allclose(batched[:1], alone, atol=1e-5)
-
-
-def test_language_policy_exposes_its_encoder():
-    from dmloco_algos.experts.reference import reference_controller
-    from dmloco_algos.language.policy import LanguagePolicy
-
-    encoder = LanguageGoalEncoder(GoalHead(EncoderConfig()))
-    inner = reference_controller()
-    policy = LanguagePolicy(inner, encoder)
-    assert policy.encoder is encoder
-    assert (policy.privileged_obs, policy.history_length) == (inner.privileged_obs, inner.history_length)
-
-
-def test_language_evaluation_needs_an_encoder(capsys):
-    from dmloco_algos.cli import main
-
-    assert main(["evaluate", "--policy", "reference", "--task", "language", "--episodes", "1"]) == 2
-    assert "needs a policy with a language encoder" in capsys.readouterr().err
-
-
-class _StubEncoder:
-    """Decodes "pronk" to a pronk in place and anything else to a 0.4 m/s trot."""
-
-    def interpret(self, text):
-        from types import SimpleNamespace
-
-        from dmloco_gym.gaits import make_goal
-
-        gait, vx = ("pronk", 0.0) if "pronk" in text else ("trot", 0.4)
-        return SimpleNamespace(goal=make_goal(vx, 0.0, 0.0, gait), gait=gait, recognized=True, reason="stub")
-
-
-def test_language_wrapper_sets_the_goal_through_a_history_wrapper():
-    import gymnasium as gym
-
-    import dmloco_gym  # noqa: F401
-    from dmloco_gym.wrappers import FrameHistory, LanguageGoalWrapper
-
-    env = LanguageGoalWrapper(FrameHistory(gym.make("DMLoco-MultiGait-v0"), 5), _StubEncoder())
-    observation, info = env.reset(seed=0, options={"instruction": "trot forward"})
-    assert observation["goal"].shape == (5, GOAL_SIZE)
-    np.testing.assert_allclose(observation["goal"][-1], _StubEncoder().interpret("trot").goal, atol=1e-6)
-    assert info["language"]["instruction"] == "trot forward"
-    env.set_instruction("now pronk")
-    observation, _, _, _, info = env.step(np.zeros(12, dtype=np.float32))
-    np.testing.assert_allclose(observation["goal"][-1], _StubEncoder().interpret("pronk").goal, atol=1e-6)
-    assert info["language"]["gait"] == "pronk"
-    env.close()

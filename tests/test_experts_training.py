@@ -1,22 +1,28 @@
-"""Gait experts: residual composition, --resume, shipping and loading by name (tiny budgets)."""
+"""Gait experts: training, --resume, shipping into a sandboxed manifest and loading by name (tiny budgets)."""
 
 import json
 
-import numpy as np
 import pytest
 
-import dmloco_algos.experts.residual as experts
+import dmloco_algos.common.manifest as manifest
+import dmloco_algos.experts.shipping as shipping
 from dmloco_algos.cli import main
+from dmloco_algos.experts.checkpoint import MARKER_NAME, read_marker
+from dmloco_algos.experts.policy import load_expert
 from dmloco_algos.registry import load_policy
 from dmloco_gym.evaluation import evaluate_velocity
 
 
-def test_compose_action_bounds_the_residual():
-    reference = np.array([[0.9, -0.2]])
-    np.testing.assert_allclose(experts.compose_action(reference, np.array([[1.0, 5.0]]), 0.5), [[1.0, 0.3]])
+@pytest.fixture
+def sandbox_assets(tmp_path, monkeypatch):
+    """An empty assets folder with its own manifest, in place of the package's."""
+    assets = tmp_path / "assets"
+    monkeypatch.setattr(manifest, "MANIFEST_PATH", assets / "manifest.json")
+    monkeypatch.setattr(shipping, "ASSETS", assets / "experts")
+    return assets
 
 
-def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
+def test_train_resume_ship_and_load_by_name(tmp_path, sandbox_assets, capsys):
     run = tmp_path / "run"
     common = [
         "--gait",
@@ -40,6 +46,7 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
     assert main(["train-expert", "--timesteps", "128", *common]) == 0
     first = json.loads((run / "state.json").read_text())
     assert first["timesteps"] == 128 and (run / "checkpoint.zip").exists()
+    assert read_marker(run / "checkpoint.zip")["gait"] == "pace", f"every checkpoint carries {MARKER_NAME}"
     assert main(["train-expert", "--timesteps", "384", "--resume", *common]) == 0
     second = json.loads((run / "state.json").read_text())
     assert second["timesteps"] == 384, "resume continues the step count to the new total"
@@ -47,12 +54,13 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
     assert main(["train-expert", "--timesteps", "512", "--resume", *common[:1], "trot", *common[2:]]) == 2
     assert "for gait 'pace', not 'trot'" in capsys.readouterr().err
 
-    monkeypatch.setattr(experts, "ASSETS", tmp_path / "assets")
-    monkeypatch.setattr(experts, "MANIFEST", tmp_path / "assets" / "manifest.json")
     assert main(["ship-expert", "--gait", "pace", "--run-dir", str(run)]) == 0
-    manifest = json.loads(experts.MANIFEST.read_text())
-    assert manifest["pace"]["timesteps"] == 384 and len(manifest["pace"]["sha256"]) == 64
-    assert manifest["pace"]["config"]["reward_scales"] == {"contact_schedule_force": -1.0}
+    entry = manifest.artifact_entry("expert-pace")
+    assert entry["steps"] == 384 and len(entry["sha256"]) == 64
+    assert entry["file"] == "experts/pace.zip" and entry["kind"] == "dmloco-gait-expert"
+    assert entry["config"]["reward_scales"] == {"contact_schedule_force": -1.0}
+    assert entry["command"].startswith("dmloco train-expert --gait pace --timesteps 384 --num-envs 8")
+    assert entry["residual_scale"] == 0.5 and entry["ship_command"] == "dmloco ship-expert --gait pace"
     policy = load_policy("expert-pace")
     assert policy.privileged_obs and policy.history_length == 0
     result = evaluate_velocity(policy, gaits=["pace"], episodes=2)
@@ -64,23 +72,28 @@ def test_train_resume_ship_and_load_by_name(tmp_path, monkeypatch, capsys):
     )
     assert json.loads((fresh / "state.json").read_text())["timesteps"] == 512
 
-    (tmp_path / "assets" / "pace.zip").write_bytes(b"corrupted")
-    with pytest.raises(ValueError, match="checksum"):
+    (sandbox_assets / "experts" / "pace.zip").write_bytes(b"corrupted")
+    with pytest.raises(ValueError, match="checksum.*dmloco ship-expert --gait pace"):
         load_policy("expert-pace")
 
 
-def test_resume_without_checkpoint_says_how_to_start(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(experts, "ASSETS", tmp_path / "nothing-shipped")
-    monkeypatch.setattr(experts, "MANIFEST", tmp_path / "nothing-shipped" / "manifest.json")
-    args = ["train-expert", "--gait", "trot", "--run-dir", str(tmp_path), "--resume", "--timesteps", "10"]
+def test_ship_refuses_a_run_of_another_gait(tmp_path, sandbox_assets):
+    run = tmp_path / "run"
+    args = ["--run-dir", str(run), "--num-envs", "8", "--n-steps", "16", "--batch-size", "64", "--n-epochs", "1"]
+    assert main(["train-expert", "--gait", "bound", "--timesteps", "128", "--no-progress", *args]) == 0
+    with pytest.raises(ValueError, match="is a bound expert"):
+        shipping.ship_expert("trot", run)
+
+
+def test_resume_without_checkpoint_says_how_to_start(tmp_path, sandbox_assets, capsys):
+    args = ["train-expert", "--gait", "trot", "--run-dir", str(tmp_path / "run"), "--resume", "--timesteps", "10"]
     assert main([*args, "--no-progress"]) == 2
     assert "start without --resume" in capsys.readouterr().err
 
 
-def test_missing_expert_names_the_training_command(tmp_path, monkeypatch):
-    monkeypatch.setattr(experts, "ASSETS", tmp_path)
+def test_missing_expert_names_the_training_command(sandbox_assets):
     with pytest.raises(FileNotFoundError, match="dmloco train-expert --gait bound"):
-        experts.load_expert("bound")
+        load_expert("bound")
 
 
 def test_bad_reward_scale_is_named(tmp_path, capsys):

@@ -1,0 +1,317 @@
+"""``dmloco finetune``'s run: DPPO on gait transitions, checkpointed atomically, resumable, shipped as a ``.pt`` policy.
+
+A run directory holds ``checkpoint.zip`` (SB3's format: policy, critic, both optimizers, the
+reward scale, the iteration and step counters), ``config.json``, ``progress.jsonl`` (one line per
+iteration: rollout success, transition success, return, evaluation), ``policy.pt`` (the
+finetuned policy in the diffusion-policy format that ``dmloco evaluate`` loads) and ``tb/``
+(TensorBoard). ``resume=True`` continues from the last checkpoint exactly (see
+:mod:`dmloco_algos.dppo.dppo` on per-iteration seeding).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from dmloco_algos.common.sb3 import SB3VecEnv
+from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
+from dmloco_algos.diffusion.policy import DiffusionPolicy, SamplerConfig, scheduler_config
+from dmloco_algos.dppo.dppo import DPPO
+from dmloco_algos.dppo.policy import DenoisingNoise
+from dmloco_algos.dppo.task import TransitionMixTask
+from dmloco_gym.evaluation import evaluate_transition
+from dmloco_gym.io import atomic_write, atomic_write_json
+from dmloco_gym.wrappers import VectorFrameHistory
+
+CHECKPOINT = "checkpoint.zip"
+POLICY = "policy.pt"
+PROGRESS = "progress.jsonl"
+RESUMABLE_CHANGES: tuple[str, ...] = ("timesteps", "checkpoint_every", "eval_every", "eval_episodes")
+"""Fields a resumed run may change; any other difference is refused (the run would not continue exactly)."""
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """A DPPO finetuning run (defaults: the shipped run; the README says why each differs from the paper).
+
+    :param policy: the pretrained policy: a name (``dmloco-pretrained``) or a ``.pt`` path.
+    :param timesteps: env steps in total.
+    :param num_envs: robots simulated together.
+    :param n_steps: env steps per robot per iteration, also the episode length (200: 4 s).
+    :param batch_size: (env step, denoising step) pairs per minibatch.
+    :param n_epochs: update epochs per iteration.
+    :param pair_fraction: share of the pairs used in each epoch.
+    :param learning_rate: actor step size (the paper: 1e-5).
+    :param critic_learning_rate: critic step size (1e-3).
+    :param gamma: discount over env steps (the paper: 0.9).
+    :param gae_lambda: GAE lambda (0.95).
+    :param gamma_denoising: advantage discount over denoising steps (0.9).
+    :param clip_base: clip range at the first finetuned denoising step.
+    :param clip_final: clip range at the last one.
+    :param target_kl: KL early stop per iteration (``None``: off).
+    :param n_critic_warmup_itr: iterations that train only the critic.
+    :param min_sampling_std: floor of the sampling std (the paper: 0.04).
+    :param min_logprob_std: floor of the log-prob std (0.1).
+    :param ft_denoising_steps: finetuned last DDIM steps (5: all).
+    :param velocity_share: share of omnidirectional velocity-protocol episodes.
+    :param randomize: domain randomization (on: the env's training ranges).
+    :param train_threads: PyTorch threads of the update.
+    :param checkpoint_every: iterations between checkpoints.
+    :param eval_every: iterations between transition evaluations at 1.0 m/s (0: none).
+    :param eval_episodes: episodes per pair of those evaluations.
+    :param eval_seed: their seed (not a reported evaluation seed).
+    :param seed: the run's seed (not a reported evaluation seed).
+    """
+
+    policy: str = "dmloco-pretrained"
+    timesteps: int = 3_000_000
+    num_envs: int = 64
+    n_steps: int = 200
+    batch_size: int = 2048
+    n_epochs: int = 2
+    pair_fraction: float = 0.5
+    learning_rate: float = 1e-5
+    critic_learning_rate: float = 1e-3
+    gamma: float = 0.9
+    gae_lambda: float = 0.95
+    gamma_denoising: float = 0.9
+    clip_base: float = 1e-3
+    clip_final: float = 1e-2
+    target_kl: float | None = 1.0
+    n_critic_warmup_itr: int = 1
+    min_sampling_std: float = 0.04
+    min_logprob_std: float = 0.1
+    ft_denoising_steps: int = 5
+    velocity_share: float = 0.2
+    randomize: bool = True
+    train_threads: int = 2
+    checkpoint_every: int = 5
+    eval_every: int = 10
+    eval_episodes: int = 4
+    eval_seed: int = 4242
+    seed: int = 100
+
+    def __post_init__(self) -> None:
+        for name in ("timesteps", "num_envs", "n_steps", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
+        if self.eval_every < 0 or self.eval_episodes < 1:
+            raise ValueError(f"eval_every={self.eval_every} must be >= 0 and eval_episodes={self.eval_episodes} >= 1")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FinetuneConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown finetune config field(s) {unknown}")
+        return cls(**data)
+
+
+def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
+    """The finetuning env: the transition-mix task, tracking reward, falls terminate, SAME_STEP autoreset."""
+    env = gym.make_vec(
+        "DMLoco-MultiGait-v0",
+        num_envs=config.num_envs,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode="SameStep",
+        max_episode_steps=config.n_steps,
+        task=TransitionMixTask(velocity_share=config.velocity_share),
+        reward="tracking",
+        randomize=config.randomize,
+        num_threads=1,
+    )
+    return SB3VecEnv(VectorFrameHistory(env, history_length))
+
+
+def pretrained_diffusion_policy(name_or_path: str) -> DiffusionPolicy:
+    """The stage-1 policy DPPO starts from (a registered name or a ``.pt`` file)."""
+    from dmloco_algos.registry import load_policy
+
+    loaded = load_policy(name_or_path)
+    policy = getattr(loaded, "policy", None)
+    if not isinstance(policy, DiffusionPolicy):
+        raise ValueError(f"--policy {name_or_path!r} is not a diffusion policy; DPPO finetunes one")
+    return policy
+
+
+def build_model(
+    config: FinetuneConfig, env: SB3VecEnv, pretrained: DiffusionPolicy, tensorboard_log: str | None
+) -> DPPO:
+    """A fresh DPPO whose actor is a copy of ``pretrained``."""
+    model = DPPO(
+        "DiffusionActorCriticPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        critic_learning_rate=config.critic_learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        pair_fraction=config.pair_fraction,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        gamma_denoising=config.gamma_denoising,
+        clip_base=config.clip_base,
+        clip_final=config.clip_final,
+        target_kl=config.target_kl,
+        n_critic_warmup_itr=config.n_critic_warmup_itr,
+        num_inference_steps=pretrained.sampler.num_inference_steps,
+        ft_denoising_steps=config.ft_denoising_steps,
+        noise=DenoisingNoise(min_sampling_std=config.min_sampling_std, min_logprob_std=config.min_logprob_std),
+        train_threads=config.train_threads,
+        tensorboard_log=tensorboard_log,
+        policy_kwargs={
+            "network_config": pretrained.network.config.to_dict(),
+            "scheduler_config": scheduler_config(pretrained.noise_scheduler),
+            "action_horizon": pretrained.layout.action_horizon,
+            "noise_seed": pretrained.sampler.noise_seed,
+        },
+        seed=config.seed,
+    )
+    model.policy.load_pretrained(pretrained.network, pretrained.normalizer)
+    return model
+
+
+def export_policy(model: DPPO, pretrained: DiffusionPolicy) -> DiffusionPolicy:
+    """The finetuned actor as a :class:`DiffusionPolicy` (deterministic DDIM on the training grid)."""
+    actor = model.policy
+    if actor.frozen is not None:
+        raise ValueError(
+            f"ft_denoising_steps={actor.ft_denoising_steps} < {actor.num_inference_steps}: the diffusion-policy "
+            "format holds one network; export needs all DDIM steps finetuned"
+        )
+    network = type(pretrained.network)(
+        pretrained.layout.action_dim, pretrained.layout.obs_dim, actor.history_length, pretrained.network.config
+    )
+    network.load_state_dict(actor.actor.state_dict())
+    policy = DiffusionPolicy(
+        pretrained.observation_space,
+        pretrained.action_space,
+        pretrained.network.config,
+        scheduler_config(pretrained.noise_scheduler),
+        actor.normalizer.state_dict(),
+        action_horizon=actor.action_horizon,
+        sampler=SamplerConfig("ddim", actor.num_inference_steps, 0.0, actor.noise_seed),
+        network=network,
+    )
+    return policy.eval()
+
+
+class FinetuneCallback(BaseCallback):
+    """Checkpoints, the progress log, the periodic evaluation and the progress bar of a run."""
+
+    def __init__(self, run_dir: Path, config: FinetuneConfig, pretrained: DiffusionPolicy, bar: Any = None) -> None:
+        super().__init__()
+        self.run_dir, self.config, self.pretrained, self.bar = run_dir, config, pretrained, bar
+        self.started = time.time()
+        self.wall_before = 0.0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        model: DPPO = self.model
+        if model.iteration and model.iteration % self.config.checkpoint_every == 0:
+            save_checkpoint(model, self.run_dir, self.wall_time())
+
+    def _on_rollout_end(self) -> None:
+        model: DPPO = self.model
+        row = {"iteration": model.iteration, "timesteps": model.num_timesteps, **model.rollout_stats}
+        if self.config.eval_every and model.iteration % self.config.eval_every == 0:
+            row["eval_transition_success_1.0"] = self.evaluate()
+            model.logger.record("eval/transition_success_1.0", row["eval_transition_success_1.0"])
+        row["wall_time_s"] = round(self.wall_time(), 1)
+        with open(self.run_dir / PROGRESS, "a") as handle:
+            handle.write(json.dumps(row) + "\n")
+        if self.bar is not None:
+            self.bar.update(model.num_timesteps - self.bar.n)
+            shown = {key: f"{row[key]:.2f}" for key in ("success", "transition_success") if key in row}
+            if "eval_transition_success_1.0" in row:
+                shown["eval@1.0"] = f"{row['eval_transition_success_1.0']:.2f}"
+            self.bar.set_postfix(shown)
+
+    def evaluate(self) -> float:
+        """Transition success at 1.0 m/s of the current deterministic policy, on the run's eval seed."""
+        policy = DiffusionBatchPolicy(export_policy(self.model, self.pretrained), deterministic=True)
+        result = evaluate_transition(
+            policy, speeds=(1.0,), episodes=self.config.eval_episodes, seed=self.config.eval_seed, randomize=True
+        )
+        torch.set_num_threads(1)
+        return float(result["total"]["success_rate"])
+
+    def wall_time(self) -> float:
+        return self.wall_before + time.time() - self.started
+
+
+def save_checkpoint(model: DPPO, run_dir: Path, wall_time_s: float) -> Path:
+    """Write the model (networks, optimizers, reward scale, counters) and the wall time atomically."""
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as handle:
+            model.save(handle)
+
+    path = atomic_write(run_dir / CHECKPOINT, write)
+    atomic_write_json(
+        run_dir / "state.json",
+        {"iteration": model.iteration, "timesteps": model.num_timesteps, "wall_time_s": round(wall_time_s, 1)},
+    )
+    return path
+
+
+def _checked_config(run_dir: Path, config: FinetuneConfig, resume: bool) -> None:
+    path = run_dir / "config.json"
+    if resume and path.exists():
+        saved = FinetuneConfig.from_dict(json.loads(path.read_text()))
+        changed = [f.name for f in fields(FinetuneConfig) if getattr(saved, f.name) != getattr(config, f.name)]
+        refused = [name for name in changed if name not in RESUMABLE_CHANGES]
+        if refused:
+            raise ValueError(
+                f"--resume with changed {', '.join(f'{n}={getattr(config, n)!r} (run: {getattr(saved, n)!r})' for n in refused)}; "
+                f"only {RESUMABLE_CHANGES} may change"
+            )
+    atomic_write_json(path, asdict(config))
+
+
+def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, progress: bool = True) -> Path:
+    """Run (or resume) DPPO finetuning; returns the exported ``policy.pt``."""
+    from tqdm import tqdm
+
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _checked_config(run_dir, config, resume)
+    pretrained = pretrained_diffusion_policy(config.policy)
+    env = make_training_env(config, pretrained.layout.history_length)
+    checkpoint = run_dir / CHECKPOINT
+    wall_before = 0.0
+    if resume and checkpoint.exists():
+        model = DPPO.load(checkpoint, env=env, device="cpu")
+        wall_before = json.loads((run_dir / "state.json").read_text())["wall_time_s"]
+        print(f"resuming at iteration {model.iteration} ({model.num_timesteps} steps)")
+    else:
+        if not resume and (run_dir / PROGRESS).exists():
+            (run_dir / PROGRESS).unlink()
+        model = build_model(config, env, pretrained, str(run_dir / "tb"))
+    remaining = config.timesteps - model.num_timesteps
+    bar = tqdm(total=config.timesteps, initial=model.num_timesteps, desc="finetune", unit="step", disable=not progress)
+    callback = FinetuneCallback(run_dir, config, pretrained, bar)
+    callback.wall_before = wall_before
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="dppo")
+    bar.close()
+    save_checkpoint(model, run_dir, callback.wall_time())
+    policy = export_policy(model, pretrained)
+    metadata = {"finetuned_from": config.policy, "timesteps": model.num_timesteps, "iterations": model.iteration}
+    env.close()
+    return policy.save_checkpoint(run_dir / POLICY, metadata=metadata)
+
+
+def read_progress(run_dir: str | Path) -> list[dict[str, Any]]:
+    """The run's per-iteration log rows."""
+    path = Path(run_dir) / PROGRESS
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
