@@ -17,6 +17,7 @@ STAGE_CLIS: tuple[str, ...] = (
     "dmloco_algos.data.cli",
     "dmloco_algos.diffusion.cli",
     "dmloco_algos.language.cli",
+    "dmloco_algos.dppo.cli",
 )
 """Modules whose ``register(subparsers)`` adds a stage's ``dmloco`` subcommands."""
 

@@ -22,6 +22,7 @@ PolicyEntry = str | Callable[[], Any]
 POLICY_REGISTRY: dict[str, PolicyEntry] = {
     "reference": "dmloco_algos.experts.reference:reference_controller",
     **{f"expert-{gait}": f"dmloco_algos.experts.policy:load_expert:{gait}" for gait in GAITS},
+    "dmloco": "dmloco_algos.diffusion.loading:load_finetuned",
     "dmloco-pretrained": "dmloco_algos.diffusion.loading:load_pretrained",
     "diffuseloco": "dmloco_algos.diffusion.loading:load_diffuseloco",
     "dmloco-lang": "dmloco_algos.language.policy:load_dmloco_lang",

@@ -12,15 +12,21 @@ from dmloco_algos.diffusion.policy import DiffusionPolicy
 
 PRETRAINED_PATH: Path = ASSETS_DIR / "dmloco_pretrained.pt"
 """The shipped pretrained policy (fp16 EMA weights), written by ``dmloco pretrain --ship``."""
+FINETUNED_PATH: Path = ASSETS_DIR / "dmloco_finetuned.pt"
+"""The shipped DPPO-finetuned policy (fp16), written by ``dmloco finetune --ship``: the named policy ``dmloco``."""
 
 
-def _load_shipped(path: Path | None, sampler: SamplerConfig, deterministic: bool) -> DiffusionBatchPolicy:
-    path = Path(path) if path is not None else PRETRAINED_PATH
+def _load_shipped(
+    path: Path | None, sampler: SamplerConfig, deterministic: bool, default: Path | None = None
+) -> DiffusionBatchPolicy:
+    path = Path(path) if path is not None else (default or PRETRAINED_PATH)
     if not path.exists():
-        raise FileNotFoundError(
-            f"no pretrained diffusion policy at {path}; train and ship one with "
-            f"`dmloco pretrain --dataset {PRETRAINED_DATASET} --run-dir runs/pretrain --ship {path}`"
+        make = (
+            f"dmloco finetune --ship {path}"
+            if path.name == FINETUNED_PATH.name
+            else f"dmloco pretrain --dataset {PRETRAINED_DATASET} --run-dir runs/pretrain --ship {path}"
         )
+        raise FileNotFoundError(f"no diffusion policy at {path}; train and ship one with `{make}`")
     verify_if_shipped(path)  # a file in dmloco_algos/assets must match its manifest entry
     return DiffusionBatchPolicy(DiffusionPolicy.load_checkpoint(path).set_sampler(sampler), deterministic=deterministic)
 
@@ -39,3 +45,8 @@ def load_diffuseloco(path: str | Path | None = None) -> DiffusionBatchPolicy:
     comparison isolates the sampler.
     """
     return _load_shipped(path, SamplerConfig("ddpm", 100, 0.0), deterministic=False)
+
+
+def load_finetuned(path: str | Path | None = None) -> DiffusionBatchPolicy:
+    """DMLoco's DPPO-finetuned policy (``dmloco``), DDIM 5 steps, eta = 0, fixed noise: the grid and network it was finetuned with."""
+    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), deterministic=True, default=FINETUNED_PATH)

@@ -77,8 +77,10 @@ class DPPO(OnPolicyAlgorithm):
     :param gamma: discount over env steps (the paper: 0.9; the authors' code: 0.999).
     :param gae_lambda: GAE lambda (0.95).
     :param gamma_denoising: advantage weight of denoising step k is ``gamma_denoising^(K - k - 1)`` (0.9).
-    :param clip_base: PPO clip range at the first finetuned (noisiest) denoising step.
-    :param clip_final: PPO clip range at the last denoising step.
+    :param clip_base: PPO clip range at the first finetuned (noisiest) denoising step (0.001, the
+        authors' value for this task).
+    :param clip_final: PPO clip range at the last denoising step (0.001: no ramp by default; DPPO's
+        gym configs ramp 0.001 -> 0.01).
     :param clip_rate: rate of the exponential ramp between them (3).
     :param target_kl: stop an iteration's epochs once a minibatch's approximate KL exceeds this
         (``None``: never; the authors' config: 1).
@@ -116,7 +118,7 @@ class DPPO(OnPolicyAlgorithm):
         gae_lambda: float = 0.95,
         gamma_denoising: float = 0.9,
         clip_base: float = 1e-3,
-        clip_final: float = 1e-2,
+        clip_final: float = 1e-3,
         clip_rate: float = 3.0,
         target_kl: float | None = 1.0,
         max_grad_norm: float = 1.0,

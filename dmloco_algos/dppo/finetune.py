@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
 
@@ -20,9 +20,12 @@ import gymnasium as gym
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from dmloco_algos.common.manifest import is_shipped_path, record_artifact
 from dmloco_algos.common.sb3 import SB3VecEnv
 from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
+from dmloco_algos.diffusion.checkpoint import FORMAT_VERSION, POLICY_KIND
 from dmloco_algos.diffusion.policy import DiffusionPolicy, SamplerConfig, scheduler_config
+from dmloco_algos.dppo.config import RESUMABLE_CHANGES, FinetuneConfig
 from dmloco_algos.dppo.dppo import DPPO
 from dmloco_algos.dppo.policy import DenoisingNoise
 from dmloco_algos.dppo.task import TransitionMixTask
@@ -33,85 +36,6 @@ from dmloco_gym.wrappers import VectorFrameHistory
 CHECKPOINT = "checkpoint.zip"
 POLICY = "policy.pt"
 PROGRESS = "progress.jsonl"
-RESUMABLE_CHANGES: tuple[str, ...] = ("timesteps", "checkpoint_every", "eval_every", "eval_episodes")
-"""Fields a resumed run may change; any other difference is refused (the run would not continue exactly)."""
-
-
-@dataclass(frozen=True)
-class FinetuneConfig:
-    """A DPPO finetuning run (defaults: the shipped run; the README says why each differs from the paper).
-
-    :param policy: the pretrained policy: a name (``dmloco-pretrained``) or a ``.pt`` path.
-    :param timesteps: env steps in total.
-    :param num_envs: robots simulated together.
-    :param n_steps: env steps per robot per iteration, also the episode length (200: 4 s).
-    :param batch_size: (env step, denoising step) pairs per minibatch.
-    :param n_epochs: update epochs per iteration.
-    :param pair_fraction: share of the pairs used in each epoch.
-    :param learning_rate: actor step size (the paper: 1e-5).
-    :param critic_learning_rate: critic step size (1e-3).
-    :param gamma: discount over env steps (the paper: 0.9).
-    :param gae_lambda: GAE lambda (0.95).
-    :param gamma_denoising: advantage discount over denoising steps (0.9).
-    :param clip_base: clip range at the first finetuned denoising step.
-    :param clip_final: clip range at the last one.
-    :param target_kl: KL early stop per iteration (``None``: off).
-    :param n_critic_warmup_itr: iterations that train only the critic.
-    :param min_sampling_std: floor of the sampling std (the paper: 0.04).
-    :param min_logprob_std: floor of the log-prob std (0.1).
-    :param ft_denoising_steps: finetuned last DDIM steps (5: all).
-    :param velocity_share: share of omnidirectional velocity-protocol episodes.
-    :param randomize: domain randomization (on: the env's training ranges).
-    :param train_threads: PyTorch threads of the update.
-    :param checkpoint_every: iterations between checkpoints.
-    :param eval_every: iterations between transition evaluations at 1.0 m/s (0: none).
-    :param eval_episodes: episodes per pair of those evaluations.
-    :param eval_seed: their seed (not a reported evaluation seed).
-    :param seed: the run's seed (not a reported evaluation seed).
-    """
-
-    policy: str = "dmloco-pretrained"
-    timesteps: int = 3_000_000
-    num_envs: int = 64
-    n_steps: int = 200
-    batch_size: int = 2048
-    n_epochs: int = 2
-    pair_fraction: float = 0.5
-    learning_rate: float = 1e-5
-    critic_learning_rate: float = 1e-3
-    gamma: float = 0.9
-    gae_lambda: float = 0.95
-    gamma_denoising: float = 0.9
-    clip_base: float = 1e-3
-    clip_final: float = 1e-2
-    target_kl: float | None = 1.0
-    n_critic_warmup_itr: int = 1
-    min_sampling_std: float = 0.04
-    min_logprob_std: float = 0.1
-    ft_denoising_steps: int = 5
-    velocity_share: float = 0.2
-    randomize: bool = True
-    train_threads: int = 2
-    checkpoint_every: int = 5
-    eval_every: int = 10
-    eval_episodes: int = 4
-    eval_seed: int = 4242
-    seed: int = 100
-
-    def __post_init__(self) -> None:
-        for name in ("timesteps", "num_envs", "n_steps", "checkpoint_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
-        if self.eval_every < 0 or self.eval_episodes < 1:
-            raise ValueError(f"eval_every={self.eval_every} must be >= 0 and eval_episodes={self.eval_episodes} >= 1")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> FinetuneConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown finetune config field(s) {unknown}")
-        return cls(**data)
 
 
 def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
@@ -122,7 +46,12 @@ def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
         vectorization_mode="vector_entry_point",
         autoreset_mode="SameStep",
         max_episode_steps=config.n_steps,
-        task=TransitionMixTask(velocity_share=config.velocity_share),
+        task=TransitionMixTask(
+            velocity_share=config.velocity_share,
+            first_switch=config.first_switch,
+            second_switch_share=config.second_switch_share,
+            second_gap=config.second_gap,
+        ),
         reward="tracking",
         randomize=config.randomize,
         num_threads=1,
@@ -315,3 +244,25 @@ def read_progress(run_dir: str | Path) -> list[dict[str, Any]]:
     """The run's per-iteration log rows."""
     path = Path(run_dir) / PROGRESS
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+def ship(run_dir: str | Path, path: str | Path, command: str = "", name: str = "dmloco") -> Path:
+    """Write a run's finetuned policy as a float16 checkpoint; one shipped into the package assets is
+    recorded as the artifact ``name`` in the manifest, with ``command``."""
+    run_dir = Path(run_dir)
+    policy = DiffusionPolicy.load_checkpoint(run_dir / POLICY)
+    shipped = policy.save_checkpoint(path, fp16=True, metadata=policy.metadata)
+    if is_shipped_path(shipped):
+        state = json.loads((run_dir / "state.json").read_text())
+        record_artifact(
+            name,
+            shipped,
+            kind=POLICY_KIND,
+            steps=state["timesteps"],
+            wall_time_s=state["wall_time_s"],
+            command=command or f"dmloco finetune --run-dir {run_dir} --ship {path}",
+            format_version=FORMAT_VERSION,
+            finetuned_from=policy.metadata.get("finetuned_from"),
+            config=json.loads((run_dir / "config.json").read_text()),
+        )
+    return shipped

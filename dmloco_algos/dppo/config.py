@@ -1,0 +1,94 @@
+"""The configuration of a DPPO finetuning run (no torch import: the ``dmloco`` parser reads it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+RESUMABLE_CHANGES: tuple[str, ...] = ("timesteps", "checkpoint_every", "eval_every", "eval_episodes")
+"""Fields a resumed run may change; any other difference is refused (the run would not continue exactly)."""
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """A DPPO finetuning run (defaults: the shipped run; the README says why each differs from the paper).
+
+    :param policy: the pretrained policy: a name (``dmloco-pretrained``) or a ``.pt`` path.
+    :param timesteps: env steps in total.
+    :param num_envs: robots simulated together.
+    :param n_steps: env steps per robot per iteration, also the episode length (250: 5 s).
+    :param batch_size: (env step, denoising step) pairs per minibatch.
+    :param n_epochs: update epochs per iteration.
+    :param pair_fraction: share of the pairs used in each epoch.
+    :param learning_rate: actor step size (the paper: 1e-5).
+    :param critic_learning_rate: critic step size (1e-3).
+    :param gamma: discount over env steps (the paper: 0.9).
+    :param gae_lambda: GAE lambda (0.95).
+    :param gamma_denoising: advantage discount over denoising steps (0.9).
+    :param clip_base: clip range at the first finetuned denoising step.
+    :param clip_final: clip range at the last one.
+    :param target_kl: KL early stop per iteration (``None``: off).
+    :param n_critic_warmup_itr: iterations that train only the critic.
+    :param min_sampling_std: floor of the sampling std (the paper: 0.04).
+    :param min_logprob_std: floor of the log-prob std (0.1).
+    :param ft_denoising_steps: finetuned last DDIM steps (5: all).
+    :param velocity_share: share of omnidirectional velocity-protocol episodes.
+    :param first_switch: window of the first gait switch, seconds after reset.
+    :param second_switch_share: share of transition episodes with a second switch.
+    :param second_gap: window of the time from the first switch to the second, seconds.
+    :param randomize: domain randomization (on: the env's training ranges).
+    :param train_threads: PyTorch threads of the update.
+    :param checkpoint_every: iterations between checkpoints.
+    :param eval_every: iterations between transition evaluations at 1.0 m/s (0: none).
+    :param eval_episodes: episodes per pair of those evaluations.
+    :param eval_seed: their seed (not a reported evaluation seed).
+    :param seed: the run's seed (not a reported evaluation seed).
+    """
+
+    policy: str = "dmloco-pretrained"
+    timesteps: int = 3_000_000
+    num_envs: int = 64
+    n_steps: int = 250
+    batch_size: int = 2048
+    n_epochs: int = 2
+    pair_fraction: float = 0.5
+    learning_rate: float = 1e-5
+    critic_learning_rate: float = 1e-3
+    gamma: float = 0.9
+    gae_lambda: float = 0.95
+    gamma_denoising: float = 0.9
+    clip_base: float = 1e-3
+    clip_final: float = 1e-2
+    target_kl: float | None = 1.0
+    n_critic_warmup_itr: int = 1
+    min_sampling_std: float = 0.04
+    min_logprob_std: float = 0.1
+    ft_denoising_steps: int = 5
+    velocity_share: float = 0.2
+    first_switch: tuple[float, float] = (2.0, 3.0)
+    second_switch_share: float = 0.5
+    second_gap: tuple[float, float] = (1.0, 2.0)
+    randomize: bool = True
+    train_threads: int = 2
+    checkpoint_every: int = 5
+    eval_every: int = 10
+    eval_episodes: int = 4
+    eval_seed: int = 4242
+    seed: int = 100
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "first_switch", tuple(float(x) for x in self.first_switch))
+        object.__setattr__(self, "second_gap", tuple(float(x) for x in self.second_gap))
+        for name in ("timesteps", "num_envs", "n_steps", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
+        if self.eval_every < 0 or self.eval_episodes < 1:
+            raise ValueError(f"eval_every={self.eval_every} must be >= 0 and eval_episodes={self.eval_episodes} >= 1")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FinetuneConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown finetune config field(s) {unknown}")
+        return cls(**data)
