@@ -4,7 +4,8 @@
 ``DMLoco-Pronk-v0``, ``DMLoco-MultiGait-v0`` and ``DMLoco-Transition-v0``. It sets two
 environment variables only where the user has not set them: ``MUJOCO_GL=egl`` without a display
 (offscreen rendering; it must be chosen before mujoco is imported) and
-``MINARI_DATASETS_PATH`` to the checkout's ``datasets/`` folder when there is one.
+``MINARI_DATASETS_PATH`` to the checkout's ``datasets/`` folder when there is one (a folder with a
+``dmloco/`` namespace: an installed package's ``site-packages/datasets`` is someone else's).
 """
 
 import os
@@ -18,7 +19,7 @@ def _default_environment() -> None:
     """Give ``MUJOCO_GL`` and ``MINARI_DATASETS_PATH`` defaults; a value the user set is kept."""
     if not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "egl")
-    if DATASETS_DIR.is_dir():
+    if (DATASETS_DIR / "dmloco").is_dir():
         os.environ.setdefault("MINARI_DATASETS_PATH", str(DATASETS_DIR))
 
 

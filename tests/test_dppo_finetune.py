@@ -1,0 +1,105 @@
+"""``dmloco finetune``'s run: exact resume, the exported policy equals the finetuned actor, shipping, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dmloco_algos.cli import main
+from dmloco_algos.diffusion.policy import DiffusionPolicy
+from dmloco_algos.dppo.config import FinetuneConfig
+from dmloco_algos.dppo.dppo import DPPO
+from dmloco_algos.dppo.finetune import (
+    CHECKPOINT,
+    POLICY,
+    build_model,
+    export_policy,
+    finetune,
+    make_training_env,
+    pretrained_diffusion_policy,
+    read_progress,
+)
+
+TINY = dict(
+    num_envs=2,
+    n_steps=4,
+    batch_size=16,
+    n_epochs=1,
+    n_critic_warmup_itr=1,
+    eval_every=0,
+    checkpoint_every=1,
+    train_threads=1,
+)
+
+
+def _weights(path) -> dict[str, torch.Tensor]:
+    return DiffusionPolicy.load_checkpoint(path).network.state_dict()
+
+
+def test_a_killed_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterrupted_one(tmp_path):
+    straight = finetune(FinetuneConfig(timesteps=24, **TINY), tmp_path / "straight", progress=False)
+    finetune(FinetuneConfig(timesteps=16, **TINY), tmp_path / "killed", progress=False)
+    resumed = finetune(FinetuneConfig(timesteps=24, **TINY), tmp_path / "killed", resume=True, progress=False)
+    a, b = _weights(straight), _weights(resumed)
+    assert all(torch.equal(a[key], b[key]) for key in a)
+    rows = read_progress(tmp_path / "killed")
+    assert [row["iteration"] for row in rows] == [0, 1, 2]
+    assert json.loads((tmp_path / "killed" / "state.json").read_text())["timesteps"] == 24
+
+
+def test_resume_refuses_a_changed_config(tmp_path):
+    finetune(FinetuneConfig(timesteps=8, **TINY), tmp_path, progress=False)
+    with pytest.raises(ValueError, match="learning_rate"):
+        finetune(FinetuneConfig(timesteps=16, learning_rate=1e-3, **TINY), tmp_path, resume=True, progress=False)
+
+
+def test_the_exported_policy_acts_exactly_like_the_finetuned_actor_at_evaluation(tmp_path):
+    finetune(FinetuneConfig(timesteps=8, **TINY), tmp_path, progress=False)
+    model = DPPO.load(tmp_path / CHECKPOINT, device="cpu")
+    exported = DiffusionPolicy.load_checkpoint(tmp_path / POLICY)
+    rng = np.random.default_rng(0)
+    obs = {
+        "state": rng.normal(size=(5, 30, 42)).astype(np.float32),
+        "goal": rng.normal(size=(5, 30, 7)).astype(np.float32),
+    }
+    ours, _ = model.predict(obs, deterministic=True)
+    with torch.no_grad():
+        theirs = exported.predict_action({k: torch.as_tensor(v) for k, v in obs.items()}, deterministic=True)
+    theirs = theirs["action"][:, 0]
+    np.testing.assert_array_equal(ours, theirs.numpy())
+    assert (
+        exported.sampler.sampler == "ddim" and exported.sampler.num_inference_steps == 5 and exported.sampler.eta == 0.0
+    )
+
+
+def test_export_refuses_a_policy_with_frozen_steps():
+    pretrained = pretrained_diffusion_policy("dmloco-pretrained")
+    config = FinetuneConfig(ft_denoising_steps=3, **TINY)
+    model = build_model(config, make_training_env(config, 30), pretrained, tensorboard_log=None)
+    with pytest.raises(ValueError, match="ft_denoising_steps=3"):
+        export_policy(model, pretrained)
+
+
+def test_cli_finetune_writes_a_policy_that_dmloco_evaluate_loads(tmp_path, capsys):
+    run = tmp_path / "run"
+    flags = [
+        "--num-envs",
+        "2",
+        "--n-steps",
+        "4",
+        "--batch-size",
+        "16",
+        "--n-epochs",
+        "1",
+        "--eval-every",
+        "0",
+        "--train-threads",
+        "1",
+    ]
+    assert main(["finetune", "--timesteps", "8", "--run-dir", str(run), "--no-progress", *flags]) == 0
+    assert (run / POLICY).exists() and (run / "tb").is_dir()
+    assert main(["evaluate", "--policy", str(run / POLICY), "--gait", "trot", "--episodes", "1"]) == 0
+    assert "trot" in capsys.readouterr().out

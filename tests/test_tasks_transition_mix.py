@@ -1,0 +1,54 @@
+"""The finetuning task's goal schedules: every ordered gait pair, switch times and speeds in their windows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dmloco_gym.gaits import COMMAND_RANGES
+from dmloco_gym.robots.aliengo import CONTROL_DT
+from dmloco_gym.tasks import TransitionMixTask, make_task
+
+
+def _schedules(task: TransitionMixTask, n: int = 2000):
+    rng = np.random.default_rng(0)
+    return [task.sample(rng) for _ in range(n)]
+
+
+def test_transition_episodes_cover_every_ordered_pair_at_speeds_in_range():
+    task = TransitionMixTask()
+    schedules = _schedules(task)
+    transitions = [s for s in schedules if s.changes]
+    assert abs(1 - len(transitions) / len(schedules) - task.velocity_share) < 0.03
+    pairs = {(s.gait, s.changes[0].gait) for s in transitions}
+    assert pairs == {(a, b) for a in range(4) for b in range(4) if a != b}
+    speeds = np.array([s.command[0] for s in transitions])
+    assert speeds.min() >= 0.1 and speeds.max() <= 1.0 and speeds.std() > 0.2
+    assert all(s.command[1:] == (0.0, 0.0) and all(c.command == s.command for c in s.changes) for s in transitions)
+
+
+def test_switch_times_fall_in_their_windows_and_never_repeat_the_gait():
+    task = TransitionMixTask(first_switch=(2.0, 3.0), second_gap=(1.0, 2.0), second_switch_share=0.5)
+    transitions = [s for s in _schedules(task) if s.changes]
+    first = np.array([s.changes[0].step for s in transitions]) * CONTROL_DT
+    assert first.min() >= 2.0 - 1e-9 and first.max() <= 3.0 + 1e-9
+    doubles = [s for s in transitions if len(s.changes) == 2]
+    assert abs(len(doubles) / len(transitions) - 0.5) < 0.05
+    gaps = np.array([(s.changes[1].step - s.changes[0].step) * CONTROL_DT for s in doubles])
+    assert gaps.min() >= 1.0 - 1e-9 and gaps.max() <= 2.0 + 1e-9
+    assert all(s.changes[1].gait != s.changes[0].gait for s in doubles)
+
+
+def test_velocity_episodes_draw_the_protocol_commands():
+    task = TransitionMixTask(velocity_share=1.0)
+    commands = np.array([s.command for s in _schedules(task, 500)])
+    for axis, (low, high) in enumerate(COMMAND_RANGES):
+        assert commands[:, axis].min() >= low and commands[:, axis].max() <= high
+
+
+def test_bad_windows_are_refused_by_name():
+    with pytest.raises(ValueError, match="velocity_share=1.5"):
+        TransitionMixTask(velocity_share=1.5)
+    with pytest.raises(ValueError, match="first_switch=\\(3.0, 2.0\\)"):
+        TransitionMixTask(first_switch=(3.0, 2.0))
+    assert isinstance(make_task("transition-mix"), TransitionMixTask)
