@@ -224,9 +224,7 @@ class TransitionMixTask(Task):
         switch = _step(rng.uniform(*self.first_switch))
         changes = [GoalChange(switch, command, second)]
         if rng.uniform() < self.second_switch_share:
-            changes.append(
-                GoalChange(switch + _step(rng.uniform(*self.second_gap)), command, _other_gait(rng, second))
-            )
+            changes.append(GoalChange(switch + _step(rng.uniform(*self.second_gap)), command, _other_gait(rng, second)))
         return GoalSchedule(command, first, tuple(changes))
 
 

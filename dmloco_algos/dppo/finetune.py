@@ -28,9 +28,9 @@ from dmloco_algos.diffusion.policy import DiffusionPolicy, SamplerConfig, schedu
 from dmloco_algos.dppo.config import RESUMABLE_CHANGES, FinetuneConfig
 from dmloco_algos.dppo.dppo import DPPO
 from dmloco_algos.dppo.policy import DenoisingNoise
-from dmloco_gym.tasks import TransitionMixTask
 from dmloco_gym.evaluation import evaluate_transition
 from dmloco_gym.io import atomic_write, atomic_write_json
+from dmloco_gym.tasks import TransitionMixTask
 from dmloco_gym.wrappers import VectorFrameHistory
 
 CHECKPOINT = "checkpoint.zip"
