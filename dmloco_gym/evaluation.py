@@ -101,7 +101,7 @@ def make_eval_env(
     if override_goals:
         env = VectorGoalOverride(env)
     if policy.history_length:
-        env = VectorFrameHistory(env, length=policy.history_length)
+        env = VectorFrameHistory(env, history_length=policy.history_length)
     return env
 
 
@@ -315,7 +315,8 @@ def evaluate_transition(
     """The gait-transition protocol: ``{"per_transition": {"trot->bound@0.5": metrics}, "per_speed", "total"}``.
 
     Success needs no fall over the whole episode and the new gait followed after the switch
-    (accuracy measured from 1 s after it).
+    (accuracy measured from 1 s after it). Each transition also records its falls by reason and the
+    time of each fall (``fall_times_s``, seconds after reset; the switch is at ``switch_time_s``).
     """
     switch_step = int(round(switch_time / CONTROL_DT))
     per_transition, per_speed, pooled = {}, {}, []
@@ -331,13 +332,17 @@ def evaluate_transition(
                 progress=progress,
             )
             metrics = episode_metrics(records, gait_from=switch_step + WARMUP_STEPS)
-            per_transition[f"{first}->{second}@{speed}"] = summarize([metrics])
+            name = f"{first}->{second}@{speed}"
+            per_transition[name] = summarize([metrics])
+            per_transition[name]["falls"] = _fall_counts(records)
+            per_transition[name]["fall_times_s"] = fall_times(records).tolist()
             per_speed.setdefault(f"{speed}", []).append(metrics)
             pooled.append(metrics)
     return {
         "task": "transition",
         "seed": seed,
         "randomize": randomize,
+        "switch_time_s": switch_time,
         "per_transition": per_transition,
         "per_speed": {speed: summarize(metrics) for speed, metrics in per_speed.items()},
         "total": summarize(pooled),

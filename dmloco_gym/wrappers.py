@@ -14,20 +14,21 @@ from gymnasium.vector.utils import batch_space
 from dmloco_gym.gaits import split_goal
 
 HISTORY_KEYS: tuple[str, ...] = ("state", "goal")
-DEFAULT_HISTORY: int = 30
+DEFAULT_HISTORY_LENGTH: int = 30
+"""Frames the diffusion policy sees (the paper's state horizon)."""
 
 
 class HistoryBuffer:
-    """The last ``length`` frames of some observation keys for N envs, newest last.
+    """The last ``history_length`` frames of some observation keys for N envs, newest last.
 
     A reset row is zero-filled before its first frame is written.
     """
 
-    def __init__(self, num_envs: int, length: int, sizes: dict[str, int]) -> None:
-        if length < 1:
-            raise ValueError(f"history length={length} must be at least 1")
-        self.length = length
-        self.frames = {key: np.zeros((num_envs, length, size), dtype=np.float32) for key, size in sizes.items()}
+    def __init__(self, num_envs: int, history_length: int, sizes: dict[str, int]) -> None:
+        if history_length < 1:
+            raise ValueError(f"history_length={history_length} must be at least 1")
+        self.history_length = history_length
+        self.frames = {key: np.zeros((num_envs, history_length, size), dtype=np.float32) for key, size in sizes.items()}
 
     def clear(self, rows: np.ndarray | slice = slice(None)) -> None:
         for frames in self.frames.values():
@@ -43,14 +44,14 @@ class HistoryBuffer:
         return out
 
 
-def history_space(space: spaces.Dict, length: int, keys: Sequence[str] = HISTORY_KEYS) -> spaces.Dict:
-    """``space`` with each key in ``keys`` turned into (length, size)."""
+def history_space(space: spaces.Dict, history_length: int, keys: Sequence[str] = HISTORY_KEYS) -> spaces.Dict:
+    """``space`` with each key in ``keys`` turned into (history_length, size)."""
     out = dict(space.spaces)
     for key in keys:
         box = space[key]
         out[key] = spaces.Box(
-            np.repeat(np.minimum(box.low, 0)[None], length, 0),
-            np.repeat(np.maximum(box.high, 0)[None], length, 0),
+            np.repeat(np.minimum(box.low, 0)[None], history_length, 0),
+            np.repeat(np.maximum(box.high, 0)[None], history_length, 0),
             dtype=box.dtype,
         )
     return spaces.Dict(out)
@@ -67,15 +68,17 @@ class FrameHistory(gym.ObservationWrapper):
     """Single env: ``state`` and ``goal`` become (H, size) stacks of the last H frames.
 
     :param env: an env with a Dict observation space.
-    :param length: H, the number of frames (default 30).
+    :param history_length: H, the number of frames (default 30).
     :param keys: the keys to stack; other keys pass through.
     """
 
-    def __init__(self, env: gym.Env, length: int = DEFAULT_HISTORY, keys: Sequence[str] = HISTORY_KEYS) -> None:
+    def __init__(
+        self, env: gym.Env, history_length: int = DEFAULT_HISTORY_LENGTH, keys: Sequence[str] = HISTORY_KEYS
+    ) -> None:
         super().__init__(env)
         self.keys = tuple(keys)
-        self.buffer = HistoryBuffer(1, length, _sizes(env.observation_space, self.keys))
-        self.observation_space = history_space(env.observation_space, length, self.keys)
+        self.buffer = HistoryBuffer(1, history_length, _sizes(env.observation_space, self.keys))
+        self.observation_space = history_space(env.observation_space, history_length, self.keys)
 
     def reset(self, **kwargs: Any):
         self.buffer.clear()
@@ -90,11 +93,13 @@ class VectorFrameHistory(VectorWrapper):
     """Vector env: the same history per robot, cleared when that robot's episode restarts
     (works with the ``NEXT_STEP`` and ``SAME_STEP`` autoreset modes)."""
 
-    def __init__(self, env: VectorEnv, length: int = DEFAULT_HISTORY, keys: Sequence[str] = HISTORY_KEYS) -> None:
+    def __init__(
+        self, env: VectorEnv, history_length: int = DEFAULT_HISTORY_LENGTH, keys: Sequence[str] = HISTORY_KEYS
+    ) -> None:
         super().__init__(env)
         self.keys = tuple(keys)
-        self.buffer = HistoryBuffer(env.num_envs, length, _sizes(env.single_observation_space, self.keys))
-        self.single_observation_space = history_space(env.single_observation_space, length, self.keys)
+        self.buffer = HistoryBuffer(env.num_envs, history_length, _sizes(env.single_observation_space, self.keys))
+        self.single_observation_space = history_space(env.single_observation_space, history_length, self.keys)
         self.observation_space = batch_space(self.single_observation_space, env.num_envs)
         self._autoreset = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         self._restarting = np.zeros(env.num_envs, dtype=bool)

@@ -72,6 +72,18 @@ def test_transition_protocol_runs():
     assert set(result["per_transition"]) == {"trot->bound@0.5"} and KEYS <= set(result["total"])
 
 
+def test_transition_protocol_records_falls_and_fall_times():
+    standing = as_batch_policy(lambda obs: np.zeros((len(obs["state"]), 12)))
+    crouching = as_batch_policy(lambda obs: np.full((len(obs["state"]), 12), -1.0))
+    for policy in (standing, crouching):
+        result = evaluate_transition(policy, pairs=[("trot", "bound")], speeds=[0.5], episodes=2, switch_time=0.5)
+        entry = result["per_transition"]["trot->bound@0.5"]
+        assert result["switch_time_s"] == 0.5
+        assert sum(entry["falls"].values()) == len(entry["fall_times_s"])
+        assert all(0.0 < t <= 10.0 for t in entry["fall_times_s"])
+    assert len(entry["fall_times_s"]) == 2  # every crouching robot falls, each with its time
+
+
 def test_plain_callable_policy():
     policy = as_batch_policy(lambda obs: np.zeros((len(obs["state"]), 12)))
     assert policy.history_length == 0 and not policy.privileged_obs

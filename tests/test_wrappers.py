@@ -12,7 +12,7 @@ from dmloco_gym.wrappers import FrameHistory, LanguageGoalWrapper, VectorFrameHi
 
 
 def test_frame_history_single_env():
-    env = FrameHistory(gym.make("DMLoco-Trot-v0"), length=4)
+    env = FrameHistory(gym.make("DMLoco-Trot-v0"), history_length=4)
     obs, _ = env.reset(seed=0)
     assert obs["state"].shape == (4, 42) and obs["goal"].shape == (4, 7)
     assert not obs["state"][:3].any(), "zero-filled after reset"
@@ -29,7 +29,7 @@ def test_vector_history_clears_on_autoreset(mode):
     venv = gym.make_vec(
         "DMLoco-Trot-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3, autoreset_mode=mode
     )
-    env = VectorFrameHistory(venv, length=5)
+    env = VectorFrameHistory(venv, history_length=5)
     env.reset(seed=0)
     steps = 3 if mode == AutoresetMode.SAME_STEP else 4
     for _ in range(steps):

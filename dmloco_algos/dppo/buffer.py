@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 
 @dataclass
@@ -131,3 +132,54 @@ class RunningReturnScale:
 
     def load_state_dict(self, state: dict[str, float]) -> None:
         self.mean, self.var, self.count = float(state["mean"]), float(state["var"]), float(state["count"])
+
+
+class PairBatch:
+    """The (env step, denoising step) pairs of a rollout, indexable as minibatches of tensors.
+
+    Pairs are numbered ``(t * N + n) * K' + i`` for env step t, robot n, finetuned step i.
+    """
+
+    def __init__(self, buffer: DenoisingRolloutBuffer, first_step: int, advantage: np.ndarray) -> None:
+        k_total = buffer.log_prob.shape[-1]
+        self.first_step = first_step
+        self.steps = k_total - first_step
+        rows = buffer.num_steps * buffer.num_envs
+        self.state = torch.as_tensor(buffer.state.reshape(rows, *buffer.state.shape[2:]))
+        self.goal = torch.as_tensor(buffer.goal.reshape(rows, *buffer.goal.shape[2:]))
+        self.latents = torch.as_tensor(buffer.latents.reshape(rows, *buffer.latents.shape[2:]))
+        self.old_log_prob = torch.as_tensor(buffer.log_prob.reshape(rows, k_total)[:, first_step:].reshape(-1))
+        """(pairs,) log-probs of the sampling network, in pair order."""
+        self.advantage = torch.as_tensor(advantage.reshape(rows))
+
+    def __len__(self) -> int:
+        return len(self.advantage) * self.steps
+
+    def take(self, pairs: np.ndarray) -> PairMinibatch:
+        index = torch.as_tensor(pairs)
+        row, k = index // self.steps, index % self.steps + self.first_step
+        return PairMinibatch(
+            state=self.state[row],
+            goal=self.goal[row],
+            k=k,
+            latent=self.latents[row, k],
+            next_latent=self.latents[row, k + 1],
+            old_log_prob=self.old_log_prob[index],
+            advantage=self.advantage[row],
+        )
+
+
+class PairMinibatch:
+    """One minibatch of pairs: histories (B, H, D), grid index k (B,), x_k and x_{k+1} (B, Ta, Da), old log-prob and advantage (B,)."""
+
+    def __init__(self, **tensors: torch.Tensor) -> None:
+        for name, value in tensors.items():
+            setattr(self, name, value)
+
+    state: torch.Tensor
+    goal: torch.Tensor
+    k: torch.Tensor
+    latent: torch.Tensor
+    next_latent: torch.Tensor
+    old_log_prob: torch.Tensor
+    advantage: torch.Tensor

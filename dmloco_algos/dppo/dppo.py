@@ -34,9 +34,9 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import explained_variance
 from stable_baselines3.common.vec_env import VecEnv
 
-from dmloco_algos.dppo.buffer import DenoisingRolloutBuffer, RunningReturnScale, compute_gae
+from dmloco_algos.dppo.buffer import DenoisingRolloutBuffer, PairBatch, RunningReturnScale, compute_gae
 from dmloco_algos.dppo.policy import DenoisingNoise, DiffusionActorCriticPolicy
-from dmloco_gym.gaits import split_goal
+from dmloco_algos.dppo.stats import EpisodeTally, UpdateStats
 
 SelfDPPO = TypeVar("SelfDPPO", bound="DPPO")
 
@@ -414,126 +414,3 @@ class DPPO(OnPolicyAlgorithm):
     ) -> SelfDPPO:
         """Finetune for ``total_timesteps`` env steps (SB3's loop: rollouts, logs, update)."""
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
-
-
-class PairBatch:
-    """The (env step, denoising step) pairs of a rollout, indexable as minibatches of tensors.
-
-    Pairs are numbered ``(t * N + n) * K' + i`` for env step t, robot n, finetuned step i.
-    """
-
-    def __init__(self, buffer: DenoisingRolloutBuffer, first_step: int, advantage: np.ndarray) -> None:
-        k_total = buffer.log_prob.shape[-1]
-        self.first_step = first_step
-        self.steps = k_total - first_step
-        rows = buffer.num_steps * buffer.num_envs
-        self.state = torch.as_tensor(buffer.state.reshape(rows, *buffer.state.shape[2:]))
-        self.goal = torch.as_tensor(buffer.goal.reshape(rows, *buffer.goal.shape[2:]))
-        self.latents = torch.as_tensor(buffer.latents.reshape(rows, *buffer.latents.shape[2:]))
-        self.old_log_prob = torch.as_tensor(buffer.log_prob.reshape(rows, k_total)[:, first_step:].reshape(-1))
-        """(pairs,) log-probs of the sampling network, in pair order."""
-        self.advantage = torch.as_tensor(advantage.reshape(rows))
-
-    def __len__(self) -> int:
-        return len(self.advantage) * self.steps
-
-    def take(self, pairs: np.ndarray) -> PairMinibatch:
-        index = torch.as_tensor(pairs)
-        row, k = index // self.steps, index % self.steps + self.first_step
-        return PairMinibatch(
-            state=self.state[row],
-            goal=self.goal[row],
-            k=k,
-            latent=self.latents[row, k],
-            next_latent=self.latents[row, k + 1],
-            old_log_prob=self.old_log_prob[index],
-            advantage=self.advantage[row],
-        )
-
-
-class PairMinibatch:
-    """One minibatch of pairs: histories (B, H, D), grid index k (B,), x_k and x_{k+1} (B, Ta, Da), old log-prob and advantage (B,)."""
-
-    def __init__(self, **tensors: torch.Tensor) -> None:
-        for name, value in tensors.items():
-            setattr(self, name, value)
-
-    state: torch.Tensor
-    goal: torch.Tensor
-    k: torch.Tensor
-    latent: torch.Tensor
-    next_latent: torch.Tensor
-    old_log_prob: torch.Tensor
-    advantage: torch.Tensor
-
-
-class UpdateStats:
-    """Diagnostics of one update, logged under ``train/``."""
-
-    def __init__(self, steps: int) -> None:
-        self.policy_losses: list[float] = []
-        self.value_losses: list[float] = []
-        self.kls: list[float] = []
-        self.clipped: list[float] = []
-        self.ratio_dev = [[] for _ in range(steps)]
-        self.early_stop = False
-        self.pairs = 0
-
-    def add_actor(self, loss: float, kl: float, ratio: torch.Tensor, step: torch.Tensor, clip: torch.Tensor) -> None:
-        self.policy_losses.append(loss)
-        self.kls.append(kl)
-        self.pairs += int(ratio.numel())
-        self.clipped.append(float(((ratio - 1).abs() > clip).float().mean()))
-        for i, devs in enumerate(self.ratio_dev):
-            chosen = ratio[step == i]
-            if chosen.numel():
-                devs.append(float((chosen - 1).abs().max()))
-
-    def record(self, logger: Any, explained: float) -> None:
-        mean = lambda xs: float(np.mean(xs)) if xs else float("nan")  # noqa: E731
-        logger.record("train/policy_loss", mean(self.policy_losses))
-        logger.record("train/value_loss", mean(self.value_losses))
-        logger.record("train/approx_kl", mean(self.kls))
-        logger.record("train/clip_fraction", mean(self.clipped))
-        logger.record("train/explained_variance", float(explained))
-        logger.record("train/early_stop", float(self.early_stop))
-        for i, devs in enumerate(self.ratio_dev):
-            logger.record(f"train/ratio_max_dev_step{i}", max(devs) if devs else float("nan"))
-
-
-class EpisodeTally:
-    """Success of the rollout's episodes: no fall; and, for episodes whose gait changed, no fall after the change."""
-
-    def __init__(self, num_envs: int) -> None:
-        self.gait = np.zeros(num_envs, dtype=np.int64)
-        self.switched = np.zeros(num_envs, dtype=bool)
-        self.returns = np.zeros(num_envs)
-        self.ended: list[tuple[bool, bool, float]] = []
-
-    @staticmethod
-    def _gait(obs: dict[str, np.ndarray]) -> np.ndarray:
-        return split_goal(obs["goal"][:, -1])[1]
-
-    def start(self, obs: dict[str, np.ndarray]) -> None:
-        self.gait = self._gait(obs)
-        self.switched[:] = False
-        self.returns[:] = 0.0
-
-    def step(self, obs: dict[str, np.ndarray], reward: np.ndarray, fell: np.ndarray, done: np.ndarray) -> None:
-        gait = self._gait(obs)
-        self.returns += reward
-        self.switched |= (gait != self.gait) & ~done
-        for i in np.flatnonzero(done):
-            self.ended.append((bool(fell[i]), bool(self.switched[i]), float(self.returns[i])))
-        self.switched[done] = False
-        self.returns[done] = 0.0
-        self.gait = gait
-
-    def summary(self) -> dict[str, float]:
-        if not self.ended:
-            return {}
-        fell, switched, returns = (np.array(column) for column in zip(*self.ended))
-        out = {"success": float(1 - fell.mean()), "episodes": float(len(fell)), "return": float(returns.mean())}
-        if switched.any():
-            out["transition_success"] = float(1 - fell[switched].mean())
-        return out
