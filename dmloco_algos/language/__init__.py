@@ -38,8 +38,7 @@ should not pay for it until the encoder is used.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from dmloco_algos.common.lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "EMBEDDING_MODEL": "config",
@@ -73,15 +72,4 @@ _EXPORTS: dict[str, str] = {
 }
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(list(globals()) + __all__)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
