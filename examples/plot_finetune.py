@@ -21,7 +21,7 @@ from dmloco_algos.dppo.finetune import read_progress  # noqa: E402
 from dmloco_gym.io import atomic_write_text  # noqa: E402
 
 PANELS: tuple[tuple[str, str], ...] = (
-    ("success", "rollout success (no fall; finetuning noise)"),
+    ("success", "rollout success (no fall; finetuning noise; mean of 10 iterations)"),
     ("eval_transition_success_1.0", "transition success at 1.0 m/s (deterministic, eval seed)"),
     ("return", "rollout return (unscaled)"),
 )
@@ -35,6 +35,15 @@ def parse_args() -> argparse.Namespace:
     return parser.parse_args()
 
 
+SMOOTHING: int = 10
+"""Rollout curves are drawn raw (faint) and as a running mean over this many iterations."""
+
+
+def rolling_mean(values: list[float], window: int) -> list[float]:
+    """Mean of each value and the ``window - 1`` before it (fewer at the start)."""
+    return [sum(values[max(0, i - window + 1) : i + 1]) / (i + 1 - max(0, i - window + 1)) for i in range(len(values))]
+
+
 def curve(rows: list[dict], key: str) -> tuple[list[float], list[float]]:
     """(env steps in millions, values) of the rows that have ``key``."""
     points = [(row["timesteps"] / 1e6, row[key]) for row in rows if key in row]
@@ -46,7 +55,11 @@ def plot(runs: dict[str, list[dict]], path: Path) -> Path:
     for axis, (key, title) in zip(axes, PANELS):
         for name, rows in runs.items():
             steps, values = curve(rows, key)
-            axis.plot(steps, values, marker="." if key.startswith("eval") else None, label=name)
+            if key.startswith("eval"):
+                axis.plot(steps, values, marker=".", label=name)
+                continue
+            line = axis.plot(steps, values, alpha=0.25)[0]
+            axis.plot(steps, rolling_mean(values, SMOOTHING), color=line.get_color(), label=name)
         axis.set_title(title, fontsize=9)
         axis.set_xlabel("env steps (M)")
         axis.grid(alpha=0.3)
