@@ -6,7 +6,7 @@
 
 Add ``--seed 1`` runs as ``transition_<policy>_seed1.json``: every seed found is drawn. Writes
 ``examples/results/transitions.png`` and ``transitions.md`` (success, gait accuracy after the switch,
-falls within 1.2 s of it, per speed and seed).
+falls within 1.5 s of it, per speed and seed).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ PAPER: dict[str, tuple[float, ...]] = {"pretrained": (0.85, 0.76, 0.63), "finetu
 """The paper's simulated transition success at 0.1, 0.5, 1.0 m/s."""
 POLICIES: dict[str, str] = {"pretrained": "transition_pretrained", "finetuned": "transition_dmloco"}
 """Figure label -> JSON stem in the results folder."""
-QUICK_FALL_S: float = 1.2
+QUICK_FALL_S: float = 1.5
 """A fall within this many seconds of the switch counts as caused by the transition."""
 
 
@@ -85,7 +85,7 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
 def table(runs: dict[str, dict[int, dict]]) -> str:
     lines = [
         "| policy | seed | "
-        + " | ".join(f"{s} m/s success / gait acc / falls <= 1.2 s" for s in TRANSITION_SPEEDS)
+        + " | ".join(f"{s} m/s success / gait acc / falls <= 1.5 s after the switch" for s in TRANSITION_SPEEDS)
         + " |",
         "|---|---|" + "---|" * len(TRANSITION_SPEEDS),
     ]

@@ -45,7 +45,7 @@ class LanguagePolicy:
 
 
 def load_dmloco_lang() -> LanguagePolicy:
-    """The shipped DMLoco-lang: the pretrained diffusion policy (DDIM-5) and the shipped encoder."""
-    from dmloco_algos.diffusion.loading import load_pretrained
+    """The shipped DMLoco-lang: the DPPO-finetuned diffusion policy ``dmloco`` (DDIM-5) and the shipped encoder."""
+    from dmloco_algos.diffusion.loading import load_finetuned
 
-    return LanguagePolicy(load_pretrained(), LanguageGoalEncoder.pretrained())
+    return LanguagePolicy(load_finetuned(), LanguageGoalEncoder.pretrained())
