@@ -99,9 +99,10 @@ def main() -> None:
             print(policy, level, results[policy][level]["success_rate"], flush=True)
             payload = {"episodes_per_gait": args.episodes, "seed": args.seed, "levels": LEVELS, "results": results}
             atomic_write_json(path, payload)
+    levels = "" if args.levels == list(LEVELS) else " --levels " + " ".join(f'"{level}"' for level in args.levels)
     markdown = (
         f"# Robustness outside the training ranges\n\n`python examples/robustness_sweep.py --episodes {args.episodes}"
-        f" --seed {args.seed}`: velocity protocol, {args.episodes} episodes per gait and level, one quantity fixed per"
+        f" --seed {args.seed}{levels}`: velocity protocol, {args.episodes} episodes per gait and level, one quantity fixed per"
         " level, the others in their training ranges.\n\n" + table(results, args.policies, args.levels) + "\n"
     )
     atomic_write_text(args.out / "robustness.md", markdown)
