@@ -14,7 +14,7 @@ class FinetuneConfig:
     """A DPPO finetuning run (defaults: the shipped run; the README says why each differs from the paper).
 
     :param policy: the pretrained policy: a name (``dmloco-pretrained``) or a ``.pt`` path.
-    :param timesteps: env steps in total.
+    :param timesteps: env steps in total (the shipped run: 2.72 M).
     :param num_envs: robots simulated together.
     :param n_steps: env steps per robot per iteration, also the episode length (250: 5 s).
     :param batch_size: (env step, denoising step) pairs per minibatch.
@@ -22,13 +22,14 @@ class FinetuneConfig:
     :param pair_fraction: share of the pairs used in each epoch.
     :param learning_rate: actor step size (the paper: 1e-5).
     :param critic_learning_rate: critic step size (1e-3).
-    :param gamma: discount over env steps (the paper: 0.9).
+    :param gamma: discount over env steps (the paper: 0.9; 0.99 here: a fall 1 s ahead still counts).
     :param gae_lambda: GAE lambda (0.95).
     :param gamma_denoising: advantage discount over denoising steps (0.9).
     :param clip_base: clip range at the first finetuned denoising step.
     :param clip_final: clip range at the last one.
     :param target_kl: KL early stop per iteration (``None``: off).
-    :param n_critic_warmup_itr: iterations that train only the critic.
+    :param n_critic_warmup_itr: iterations that train only the critic (5; with 1 the first actor update
+        met an untrained critic).
     :param min_sampling_std: floor of the sampling std (the paper: 0.04).
     :param min_logprob_std: floor of the log-prob std (0.1).
     :param ft_denoising_steps: finetuned last DDIM steps (5: all).
@@ -46,7 +47,7 @@ class FinetuneConfig:
     """
 
     policy: str = "dmloco-pretrained"
-    timesteps: int = 3_000_000
+    timesteps: int = 2_720_000
     num_envs: int = 64
     n_steps: int = 250
     batch_size: int = 2048
@@ -54,13 +55,13 @@ class FinetuneConfig:
     pair_fraction: float = 0.5
     learning_rate: float = 1e-5
     critic_learning_rate: float = 1e-3
-    gamma: float = 0.9
+    gamma: float = 0.99
     gae_lambda: float = 0.95
     gamma_denoising: float = 0.9
     clip_base: float = 1e-3
     clip_final: float = 1e-2
     target_kl: float | None = 1.0
-    n_critic_warmup_itr: int = 1
+    n_critic_warmup_itr: int = 5
     min_sampling_std: float = 0.04
     min_logprob_std: float = 0.1
     ft_denoising_steps: int = 5
