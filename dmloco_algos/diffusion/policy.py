@@ -63,6 +63,7 @@ from dmloco_algos.diffusion.checkpoint import (
 from dmloco_algos.diffusion.config import SAMPLERS, SamplerConfig, UnetConfig
 from dmloco_algos.diffusion.network import ConditionalUnet1D
 from dmloco_algos.diffusion.normalizer import PolicyNormalizer
+from dmloco_algos.diffusion.sampling import DDIMGrid, sample_chain
 from dmloco_algos.diffusion.schedulers import make_noise_scheduler, make_sampling_scheduler, scheduler_config
 
 __all__ = [
@@ -191,6 +192,7 @@ class DiffusionPolicy(BasePolicy):
             )
         self.sampler = sampler
         self.sampling_scheduler = make_sampling_scheduler(self.noise_scheduler, sampler)
+        self._ddim_grid = DDIMGrid.from_scheduler(self.sampling_scheduler) if sampler.sampler == "ddim" else None
         self._step_kwargs = {"eta": sampler.eta} if sampler.sampler == "ddim" else {}
         return self
 
@@ -223,6 +225,10 @@ class DiffusionPolicy(BasePolicy):
         """The sampling loop: a^K = ``noise`` (B, Ta, Da), conditioned on the encoded history
         ``obs_embedding`` (B, E), stepped by the sampling scheduler to a^0; returns normalized
         actions (B, Ta, Da). DDPM's per-step noise (and DDIM's with eta > 0) comes from ``generator``."""
+        if self._ddim_grid is not None:  # the DDIM chain DPPO finetunes (bit-identical to diffusers' DDIM)
+            grid = self._ddim_grid
+            denoise = lambda k, x: self.network.denoise(x, grid.timesteps[k], obs_embedding)  # noqa: E731
+            return sample_chain(denoise, noise, grid, eta=self.sampler.eta, generator=generator).action
         scheduler = self.sampling_scheduler
         action = noise
         for k in scheduler.timesteps:

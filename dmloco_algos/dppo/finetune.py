@@ -30,6 +30,7 @@ from dmloco_algos.dppo.dppo import DPPO
 from dmloco_algos.dppo.policy import DenoisingNoise
 from dmloco_gym.evaluation import evaluate_transition
 from dmloco_gym.io import atomic_write, atomic_write_json
+from dmloco_gym.registration import env_id
 from dmloco_gym.tasks import TransitionMixTask
 from dmloco_gym.wrappers import VectorFrameHistory
 
@@ -41,7 +42,7 @@ PROGRESS = "progress.jsonl"
 def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
     """The finetuning env: the transition-mix task, tracking reward, falls terminate, SAME_STEP autoreset."""
     env = gym.make_vec(
-        "DMLoco-MultiGait-v0",
+        env_id("multigait"),
         num_envs=config.num_envs,
         vectorization_mode="vector_entry_point",
         autoreset_mode="SameStep",

@@ -117,12 +117,13 @@ def run_language(args: argparse.Namespace) -> int:
     from dmloco_algos.language.encoder import LanguageGoalEncoder
     from dmloco_algos.registry import load_policy
     from dmloco_gym.live import drive, make_live_env, save_outputs
+    from dmloco_gym.registration import env_id
     from dmloco_gym.wrappers import LanguageGoalWrapper
 
     policy = load_policy(args.policy)
     encoder = getattr(policy, "encoder", None) or LanguageGoalEncoder.pretrained()
     seconds = 3600.0 if args.interactive else args.seconds
-    env = LanguageGoalWrapper(make_live_env("DMLoco-MultiGait-v0", policy, seconds, render=bool(args.video)), encoder)
+    env = LanguageGoalWrapper(make_live_env(env_id("multigait"), policy, seconds, render=bool(args.video)), encoder)
     instructions: queue.Queue[str | None] = queue.Queue()
     if args.interactive:
 
