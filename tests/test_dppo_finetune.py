@@ -103,3 +103,25 @@ def test_cli_finetune_writes_a_policy_that_dmloco_evaluate_loads(tmp_path, capsy
     assert (run / POLICY).exists() and (run / "tb").is_dir()
     assert main(["evaluate", "--policy", str(run / POLICY), "--gait", "trot", "--episodes", "1"]) == 0
     assert "trot" in capsys.readouterr().out
+
+
+def test_the_gait_keeping_term_adds_the_contact_schedule_penalties_to_the_tracking_reward():
+    plain = make_training_env(FinetuneConfig(**TINY), history_length=2).env
+    keeping = make_training_env(FinetuneConfig(**TINY, gait_keeping=-0.1), history_length=2).env
+    for env in (plain, keeping):
+        env.reset(seed=3)
+    actions = np.zeros((2, 12), dtype=np.float32)
+    _, reward_plain, *_, info_plain = plain.step(actions)
+    _, reward_keeping, *_, info_keeping = keeping.step(actions)
+    assert "reward_contact_schedule_force" not in info_plain
+    penalty = info_keeping["reward_contact_schedule_force"] + info_keeping["reward_contact_schedule_vel"]
+    assert np.all(penalty <= 0.0) and np.any(penalty < 0.0)
+    np.testing.assert_allclose(reward_keeping, reward_plain + penalty, atol=1e-6)
+    plain.close()
+    keeping.close()
+
+
+@pytest.mark.parametrize("field, value", [("gait_keeping", 0.1), ("speed_range", (0.5, 2.0))])
+def test_finetune_config_refuses_a_bad_value_naming_it(field, value):
+    with pytest.raises(ValueError, match=field):
+        FinetuneConfig(**{field: value})

@@ -8,6 +8,9 @@ from typing import Any
 RESUMABLE_CHANGES: tuple[str, ...] = ("timesteps", "checkpoint_every", "eval_every", "eval_episodes")
 """Fields a resumed run may change; any other difference is refused (the run would not continue exactly)."""
 
+MAX_TRANSITION_SPEED: float = 1.0
+"""The fastest forward speed of the transition protocol, m/s (the top of the training speeds)."""
+
 
 @dataclass(frozen=True)
 class FinetuneConfig:
@@ -34,6 +37,10 @@ class FinetuneConfig:
     :param min_logprob_std: floor of the log-prob std (0.1).
     :param ft_denoising_steps: finetuned last DDIM steps (5: all).
     :param velocity_share: share of omnidirectional velocity-protocol episodes.
+    :param speed_range: forward speeds of the transition episodes, m/s (the protocol's range).
+    :param gait_keeping: the one gait-keeping term: this scale (a penalty, so <= 0) on both
+        contact-schedule terms (foot force in swing, foot speed in stance) added to the tracking
+        reward (0: the paper's simple reward).
     :param first_switch: window of the first gait switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch.
     :param second_gap: window of the time from the first switch to the second, seconds.
@@ -66,6 +73,8 @@ class FinetuneConfig:
     min_logprob_std: float = 0.1
     ft_denoising_steps: int = 5
     velocity_share: float = 0.2
+    speed_range: tuple[float, float] = (0.1, 1.0)
+    gait_keeping: float = 0.0
     first_switch: tuple[float, float] = (2.0, 3.0)
     second_switch_share: float = 0.5
     second_gap: tuple[float, float] = (1.0, 2.0)
@@ -80,9 +89,20 @@ class FinetuneConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "first_switch", tuple(float(x) for x in self.first_switch))
         object.__setattr__(self, "second_gap", tuple(float(x) for x in self.second_gap))
-        for name in ("timesteps", "num_envs", "n_steps", "checkpoint_every"):
+        object.__setattr__(self, "speed_range", tuple(float(x) for x in self.speed_range))
+        low, high = self.speed_range
+        if not 0.0 <= low <= high <= MAX_TRANSITION_SPEED:
+            raise ValueError(
+                f"speed_range={self.speed_range} must satisfy 0 <= low <= high <= {MAX_TRANSITION_SPEED} m/s"
+            )
+        if not self.gait_keeping <= 0.0:
+            raise ValueError(f"gait_keeping={self.gait_keeping} must be <= 0 (it scales a penalty)")
+        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
+        for name in ("seed", "eval_seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}={getattr(self, name)} must be a non-negative integer")
         if self.eval_every < 0 or self.eval_episodes < 1:
             raise ValueError(f"eval_every={self.eval_every} must be >= 0 and eval_episodes={self.eval_episodes} >= 1")
 

@@ -39,6 +39,13 @@ POLICY = "policy.pt"
 PROGRESS = "progress.jsonl"
 
 
+def gait_keeping_scales(scale: float) -> dict[str, float] | None:
+    """The reward overrides of the gait-keeping term (``None`` at 0: the tracking reward alone)."""
+    if scale == 0.0:
+        return None
+    return {"contact_schedule_force": scale, "contact_schedule_vel": scale}
+
+
 def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
     """The finetuning env: the transition-mix task, tracking reward, falls terminate, SAME_STEP autoreset."""
     env = gym.make_vec(
@@ -52,8 +59,10 @@ def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
             first_switch=config.first_switch,
             second_switch_share=config.second_switch_share,
             second_gap=config.second_gap,
+            speed_range=config.speed_range,
         ),
         reward="tracking",
+        reward_scales=gait_keeping_scales(config.gait_keeping),
         randomize=config.randomize,
         num_threads=1,
     )
