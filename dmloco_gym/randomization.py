@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+from numbers import Real
 
 import mujoco
 import numpy as np
@@ -25,7 +26,13 @@ class DomainRandomization:
     :param action_delay: actuation lag, seconds (rounded to whole 5 ms physics steps, at most
         ``MAX_DELAY_STEPS`` of them).
     :param obs_noise: scale of uniform observation noise (0 disables; 1 = legged_gym levels).
-    :param obs_delay: observation lag in control steps (whole numbers).
+    :param obs_delay: observation lag in control steps (whole numbers, at most
+        ``MAX_OBS_DELAY_STEPS``).
+
+    Every range is two finite numbers ``low <= high``. Physical ranges cannot go below zero:
+    the gain and strength factors, ``friction``, ``action_delay``, ``obs_noise`` and
+    ``obs_delay`` (``added_mass`` and ``com_offset`` may be negative; the trunk's total mass
+    after ``added_mass`` is checked against the model by :func:`check_against_model`).
     """
 
     kp_factor: Range = (0.9, 1.1)
@@ -40,13 +47,17 @@ class DomainRandomization:
 
     def __post_init__(self) -> None:
         for field in fields(self):
-            low, high = getattr(self, field.name)
-            if not (np.isfinite(low) and np.isfinite(high) and low <= high):
-                raise ValueError(f"randomization range {field.name}=({low}, {high}) is not a valid range")
+            low, high = _checked_range(field.name, getattr(self, field.name))
+            if field.name in NON_NEGATIVE and low < 0:
+                raise ValueError(f"randomization range {field.name}=({low}, {high}) must not go below 0")
         if self.action_delay[1] > MAX_DELAY_STEPS * aliengo.SIM_DT + 1e-9:
             raise ValueError(
                 f"action_delay up to {self.action_delay[1]} s exceeds the supported "
                 f"{MAX_DELAY_STEPS * aliengo.SIM_DT} s"
+            )
+        if self.obs_delay[1] > MAX_OBS_DELAY_STEPS:
+            raise ValueError(
+                f"obs_delay up to {self.obs_delay[1]} control steps exceeds the supported {MAX_OBS_DELAY_STEPS}"
             )
 
     @classmethod
@@ -78,6 +89,35 @@ class DomainRandomization:
 
 MAX_DELAY_STEPS: int = 8
 """Largest actuation lag in physics steps (40 ms)."""
+MAX_OBS_DELAY_STEPS: int = 50
+"""Largest observation lag in control steps (1 s at 50 Hz); each robot keeps this many past frames at most."""
+NON_NEGATIVE: frozenset[str] = frozenset(
+    {"kp_factor", "kd_factor", "motor_strength", "friction", "action_delay", "obs_noise", "obs_delay"}
+)
+"""The ranges of :class:`DomainRandomization` that must not go below zero."""
+
+
+def _checked_range(name: str, value: object) -> Range:
+    """``value`` as a ``(low, high)`` pair of finite numbers with ``low <= high``, else ``ValueError`` naming ``name``."""
+    pair = tuple(value) if isinstance(value, (tuple, list)) else None
+    if pair is None or len(pair) != 2 or not all(isinstance(v, Real) and not isinstance(v, bool) for v in pair):
+        raise ValueError(f"randomization range {name}={value!r} must be a (low, high) pair of numbers")
+    low, high = pair
+    if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+        raise ValueError(f"randomization range {name}=({low}, {high}) is not a valid range")
+    return float(low), float(high)
+
+
+def check_against_model(ranges: DomainRandomization, nominal: mujoco.MjModel) -> None:
+    """Refuse ranges that would make ``nominal`` non-physical: a trunk whose mass after
+    ``added_mass`` is not positive. Raises ``ValueError`` naming the field."""
+    base_mass = float(nominal.body_mass[nominal.body(aliengo.BASE_BODY).id])
+    low = ranges.added_mass[0]
+    if base_mass + low <= 0:
+        raise ValueError(
+            f"randomization range added_mass={ranges.added_mass} would give the {base_mass:.3f} kg trunk "
+            f"a mass of {base_mass + low:.3f} kg; the low end must be above {-base_mass:.3f} kg"
+        )
 
 
 def apply_to_model(model: mujoco.MjModel, nominal: mujoco.MjModel, values: dict, kp: float, kd: float) -> None:

@@ -7,9 +7,9 @@ changes the goal by hand (transitions, language, teleoperation).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -83,11 +83,23 @@ def _option_goal(options: dict[str, Any]) -> tuple[tuple[float, float, float] | 
 class Task:
     """Base class: draws the goals of one episode.
 
-    ``reset(options=...)`` of the envs passes its options here: ``{"gait": "bound",
-    "command": (vx, vy, wz)}`` pins the first goal.
+    ``reset(options=...)`` of the envs passes its options here (e.g. ``{"gait": "bound",
+    "command": (vx, vy, wz)}`` pins the first goal of a velocity task). A subclass lists the
+    keys it reads in :attr:`reset_options`; the envs refuse any other key before resetting.
     """
 
     name: str = "task"
+    reset_options: ClassVar[frozenset[str]] = frozenset()
+    """The ``reset(options=...)`` keys :meth:`sample` reads."""
+
+    def check_options(self, options: Mapping[str, Any] | None) -> None:
+        """Raise ``ValueError`` naming a reset-option key this task does not read, or a bad value."""
+        unknown = sorted(set(options or {}) - self.reset_options)
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {unknown} for the {self.name!r} task; "
+                f"expected some of {sorted(self.reset_options)}"
+            )
 
     def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         raise NotImplementedError
@@ -108,14 +120,20 @@ class VelocityTask(Task):
     command_sampling: str = "uniform"
     resample_interval: float | None = None
     episode_seconds: float = 10.0
+    reset_options: ClassVar[frozenset[str]] = frozenset({"gait", "command"})
 
     def __post_init__(self) -> None:
         if self.gait is not None:
             gait_index(self.gait)
         sample_command(np.random.default_rng(0), self.command_sampling)  # validates the mode
-        if self.resample_interval is not None and not self.resample_interval > 0:
-            raise ValueError(f"resample_interval={self.resample_interval} must be positive seconds or None")
+        interval = self.resample_interval
+        if interval is not None and not (np.isfinite(interval) and interval > 0):
+            raise ValueError(f"resample_interval={interval} must be positive, finite seconds or None")
         self.name = "velocity" if self.gait is not None else "multigait"
+
+    def check_options(self, options: Mapping[str, Any] | None) -> None:
+        super().check_options(options)
+        _option_goal(dict(options or {}))
 
     def _draw_gait(self, rng: np.random.Generator) -> int:
         return gait_index(self.gait) if self.gait is not None else int(rng.integers(len(GAITS)))
@@ -152,8 +170,11 @@ class TransitionTask(Task):
     speeds: Sequence[float] = TRANSITION_SPEEDS
     switch_time: float = 5.0
     name: str = "transition"
+    reset_options: ClassVar[frozenset[str]] = frozenset({"pair", "speed"})
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.switch_time) and self.switch_time > 0):
+            raise ValueError(f"switch_time={self.switch_time} must be positive, finite seconds")
         for pair in self.pairs:
             self._check_pair(pair)
         for speed in self.speeds:
@@ -166,6 +187,14 @@ class TransitionTask(Task):
         if len(pair) != 2:
             raise ValueError(f"transition pair {pair!r} must name two gaits, e.g. ('trot', 'bound')")
         return gait_index(pair[0]), gait_index(pair[1])
+
+    def check_options(self, options: Mapping[str, Any] | None) -> None:
+        super().check_options(options)
+        options = options or {}
+        if options.get("pair") is not None:
+            self._check_pair(options["pair"])
+        if options.get("speed") is not None:
+            validate_command((options["speed"], 0.0, 0.0))
 
     def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         options = options or {}

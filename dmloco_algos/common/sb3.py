@@ -46,7 +46,7 @@ class SB3VecEnv(VecEnv):
         for i in np.flatnonzero(done):
             infos[i]["terminal_observation"] = info["final_obs"][i]
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            infos[i]["termination_reason"] = info["final_info"][i].get("termination_reason", "")
+            infos[i]["termination_reason"] = _final_reason(info["final_info"], i)
         return observation, reward.astype(np.float32), done, infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -67,3 +67,11 @@ class SB3VecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
         return [False] * len(self._get_indices(indices))
+
+
+def _final_reason(final_info: dict[str, Any], i: int) -> str:
+    """Robot ``i``'s termination reason from Gymnasium's batched ``final_info`` ("" when it has none)."""
+    reasons, present = final_info.get("termination_reason"), final_info.get("_termination_reason")
+    if reasons is None or (present is not None and not present[i]):
+        return ""
+    return str(reasons[i])

@@ -5,8 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
-RESUMABLE_CHANGES: tuple[str, ...] = ("timesteps", "checkpoint_every", "eval_every", "eval_episodes")
-"""Fields a resumed run may change; any other difference is refused (the run would not continue exactly)."""
+RESUMABLE_CHANGES: tuple[str, ...] = ("timesteps", "checkpoint_every", "eval_every", "eval_episodes", "train_threads")
+"""Fields a resumed run may change; any other difference is refused (the run would not continue exactly).
+
+``train_threads`` changes only the order of floating-point sums in the update (a run resumed with the
+same thread count continues bit for bit; with another, it agrees to rounding)."""
 
 MAX_TRANSITION_SPEED: float = 1.0
 """The fastest forward speed of the transition protocol, m/s (the top of the training speeds)."""

@@ -230,6 +230,7 @@ def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, 
     wall_before = 0.0
     if resume and checkpoint.exists():
         model = DPPO.load(checkpoint, env=env, device="cpu")
+        model.train_threads = config.train_threads
         wall_before = json.loads((run_dir / "state.json").read_text())["wall_time_s"]
         print(f"resuming at iteration {model.iteration} ({model.num_timesteps} steps)")
     else:

@@ -7,10 +7,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 
 from dmloco_gym.envs.config import AliengoConfig
 from dmloco_gym.envs.core import AliengoBatch
-from dmloco_gym.envs.spaces import action_space, check_actions, observation_space, validated_goal
+from dmloco_gym.envs.spaces import action_space, as_seed, check_actions, observation_space, validated_goal
 from dmloco_gym.robots import aliengo
 
 
@@ -26,6 +27,19 @@ def index_info(info: dict[str, Any], i: int) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def warn_no_render_mode(spec: EnvSpec | None, maker: str) -> None:
+    """Gymnasium's warning for ``render()`` on an env made without a ``render_mode``.
+
+    :param maker: ``"make"`` or ``"make_vec"``, the call the hint names.
+    """
+    env_name = spec.id if spec is not None else "DMLoco-Trot-v0"
+    gym.logger.warn(
+        "You are calling render method without specifying any render mode. "
+        "You can specify the render_mode at initialization, "
+        f'e.g. gym.{maker}("{env_name}", render_mode="rgb_array")'
+    )
 
 
 class AliengoEnv(gym.Env):
@@ -67,11 +81,14 @@ class AliengoEnv(gym.Env):
     ## Episode End
     ``terminated`` on a fall (trunk, hip or thigh touches the ground, tilt over 1 rad, base below
     0.2 m) or a diverged simulation; ``info["termination_reason"]`` says which. ``truncated`` at
-    the registered time limit (500 steps = 10 s).
+    the registered time limit (500 steps = 10 s). A diverged step (a non-finite state or reward, or
+    MuJoCo resetting an unstable simulation) is reported from the safe reset pose: its
+    observation, reward and info are finite.
 
     ## Arguments
-    See :class:`~dmloco_gym.envs.config.AliengoConfig`; plus ``render_mode`` (``"rgb_array"``),
-    ``width`` and ``height`` of rendered frames.
+    See :class:`~dmloco_gym.envs.config.AliengoConfig`; plus ``render_mode`` (``"rgb_array"``;
+    ``render()`` without one warns and returns ``None``), ``width`` and ``height`` of rendered
+    frames. ``dt`` is the control period (0.02 s).
 
     ## Version History
     * v0: initial release.
@@ -92,8 +109,9 @@ class AliengoEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode. ``options``: ``{"gait": name, "command": (vx, vy, wz)}`` pin the first
-        goal; the transition task also takes ``{"pair": ("trot", "bound"), "speed": 0.5}``."""
-        super().reset(seed=seed)
+        goal of the velocity and multigait tasks; the transition task takes ``{"pair": ("trot",
+        "bound"), "speed": 0.5}`` instead. A key the task does not read raises, naming it."""
+        super().reset(seed=as_seed(seed))
         self.batch.reset([0], [self.np_random], options)
         return self._observation(), index_info(self.batch.info(), 0)
 
@@ -107,11 +125,18 @@ class AliengoEnv(gym.Env):
         command, gait_id = validated_goal(command, gait)
         self.batch.set_goal(0, command, gait_id)
 
+    @property
+    def dt(self) -> float:
+        """Seconds of simulated time per :meth:`step` (0.02: 50 Hz control), as in Gymnasium's MuJoCo envs."""
+        return aliengo.CONTROL_DT
+
     def _observation(self) -> dict[str, np.ndarray]:
         return {key: value[0].copy() for key, value in self.batch.observation.items()}
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
+        """An RGB frame (``render_mode="rgb_array"``); without a render mode, a warning and ``None``."""
+        if self.render_mode is None:
+            warn_no_render_mode(self.spec, "make")
             return None
         if self._renderer is None:
             from dmloco_gym.rendering import StateRenderer

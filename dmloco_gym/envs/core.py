@@ -31,7 +31,7 @@ from dmloco_gym.envs.observation import (
 from dmloco_gym.envs.termination import TerminationReason, diverged, reason_messages, termination_reasons
 from dmloco_gym.gaits import GAIT_FREQUENCY, make_goals
 from dmloco_gym.quantities import GaitClock, StepQuantities
-from dmloco_gym.randomization import MAX_DELAY_STEPS, apply_to_model
+from dmloco_gym.randomization import MAX_DELAY_STEPS, apply_to_model, check_against_model
 from dmloco_gym.rewards import compute_rewards, resolve_scales
 from dmloco_gym.robots import aliengo
 from dmloco_gym.tasks import GoalSchedule
@@ -76,6 +76,9 @@ class AliengoBatch:
         self.privileged_obs = config.privileged_obs
 
         self.nominal_model = aliengo.build_model(visual=False)
+        for ranges in (config.randomization, self.randomization):
+            if ranges is not None:
+                check_against_model(ranges, self.nominal_model)
         self.models = [aliengo.build_model(visual=False) for _ in range(num_envs)]
         self._pool = rollout.Rollout(nthread=num_threads)
         self._datas = [mujoco.MjData(self.nominal_model) for _ in range(max(num_threads, 1))]
@@ -145,9 +148,12 @@ class AliengoBatch:
     ) -> None:
         """Start new episodes for robots ``indices``, each drawing from its own generator.
 
-        :param options: reset options for all of them, or one mapping per robot.
+        :param options: reset options for all of them, or one mapping per robot; every robot's
+            options are checked by the task (unknown keys, bad values raise) before any is reset.
         """
         per_robot = options if isinstance(options, (list, tuple)) else [options] * len(indices)
+        for robot_options in per_robot:
+            self.task.check_options(robot_options)
         for i, rng, robot_options in zip(indices, rngs, per_robot):
             self._reset_one(int(i), rng, dict(robot_options or {}))
         self._refresh_observation(np.asarray(indices, dtype=np.int64))
@@ -211,27 +217,40 @@ class AliengoBatch:
 
         q = self._quantities(previous_action)
         self.termination_reason = termination_reasons(q, self.step_count)
-        terminated = self.termination_reason > TerminationReason.NONE
-        q.fallen = terminated
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged robot's terms: measured again below
+            reward, terms = self._rewards(q)
+        overflow = ~_finite_rows(reward, terms) & ~diverged(self.termination_reason)
+        self.termination_reason[overflow] = TerminationReason.NON_FINITE  # a finite state, an infinite reward
         broken = diverged(self.termination_reason)
         if broken.any():
-            self._sanitize(broken)
-        reward, terms = compute_rewards(q, self.scales)
+            q, reward, terms = self._sanitize(broken, previous_action)
+        terminated = self.termination_reason > TerminationReason.NONE
         self.quantities = q
         self._apply_goal_changes()
         self._refresh_observation(None)
         return StepResult(self._observation, reward, terminated, terms)
 
-    def _sanitize(self, rows: np.ndarray) -> None:
-        """Overwrite diverged robots' state and sensors with the reset state, in place.
+    def _rewards(self, q: StepQuantities) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The step's reward (N,) and terms; robots with a termination reason count as fallen."""
+        q.fallen = self.termination_reason > TerminationReason.NONE
+        return compute_rewards(q, self.scales)
 
-        The step's :class:`StepQuantities` share these arrays, so what is measured from now on
-        (rewards, observation) reads the safe values; the quantities the termination checks
-        already computed (projected gravity, ground contacts) keep the diverged step's values.
+    def _sanitize(
+        self, rows: np.ndarray, previous_action: np.ndarray
+    ) -> tuple[StepQuantities, np.ndarray, dict[str, np.ndarray]]:
+        """Overwrite diverged robots' state and sensors with the reset state, in place, and measure
+        the step again: fresh quantities, reward and terms.
+
+        Everything the step reports (observation, reward, terms, info) is then read from the safe
+        state of ``rows``, so nothing non-finite escapes a diverged simulation; the other robots'
+        values are recomputed from unchanged arrays and stay bit-identical.
         """
         safe = np.concatenate([[0.0], aliengo.default_qpos(), np.zeros(self.nominal_model.nv)])
         self.state[rows] = safe
         self.sensordata[rows] = 0.0
+        q = self._quantities(previous_action)
+        reward, terms = self._rewards(q)
+        return q, reward, terms
 
     # -- observation ------------------------------------------------------------------------
     def _refresh_observation(self, rows: np.ndarray | None) -> None:
@@ -333,6 +352,14 @@ def _soft_joint_limits(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     # thigh joints are unlimited in the model; give them a wide soft range
     half = np.where(half > 0, half, np.pi)
     return middle - SOFT_LIMIT_FRACTION * half, middle + SOFT_LIMIT_FRACTION * half
+
+
+def _finite_rows(reward: np.ndarray, terms: Mapping[str, np.ndarray]) -> np.ndarray:
+    """(N,) bool: robots whose reward and every reward term are finite."""
+    finite = np.isfinite(reward)
+    for values in terms.values():
+        finite &= np.isfinite(values)
+    return finite
 
 
 def _bounded(values: np.ndarray) -> np.ndarray:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from numbers import Integral
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -47,3 +49,15 @@ def check_actions(action: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
 def validated_goal(command: Sequence[float], gait: str | int) -> tuple[np.ndarray, int]:
     """A checked ``(vx, vy, wz)`` command and gait index; bad values raise ``ValueError``."""
     return validate_command(command), resolve_gait(gait)
+
+
+def as_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as a Python int (numpy integers included) or ``None``; anything else, or a
+    negative value, raises naming it."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, Integral):
+        raise TypeError(f"{name}={seed!r} must be an integer or None, not a {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"{name}={seed} must be a non-negative integer")
+    return int(seed)

@@ -11,10 +11,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from dmloco_gym.envs.aliengo_env import AliengoEnv, index_info
+from dmloco_gym.envs.aliengo_env import AliengoEnv, warn_no_render_mode
 from dmloco_gym.envs.config import AliengoConfig
 from dmloco_gym.envs.core import AliengoBatch
-from dmloco_gym.envs.spaces import action_space, check_actions, observation_space, validated_goal
+from dmloco_gym.envs.spaces import action_space, as_seed, check_actions, observation_space, validated_goal
 from dmloco_gym.robots import aliengo
 
 
@@ -31,9 +31,16 @@ class AliengoVectorEnv(VectorEnv):
         registration passes 500 (10 s).
     :param autoreset_mode: Gymnasium's ``NEXT_STEP`` (default: the step after an episode ends
         resets that robot and ignores its action) or ``SAME_STEP`` (reset at once; the last
-        observation and info are in ``info["final_obs"]`` / ``info["final_info"]``).
+        observations are in ``info["final_obs"]``, an object array of per-robot dicts, and the
+        last infos in ``info["final_info"]``, a batched dict whose ``_key`` masks mark the robots
+        that ended, as in Gymnasium's ``SyncVectorEnv``).
     :param num_threads: rollout threads (default: all cores, at most ``num_envs``).
+    :param render_mode: ``None`` or ``"rgb_array"`` (frames of robot 0).
     :param options: environment options, see :class:`~dmloco_gym.envs.config.AliengoConfig`.
+
+    Every ``info`` key ``k`` comes with its own ``info["_k"]`` mask (a fresh array): all True
+    after a step, the reset robots after a partial reset; a robot reset in a step has no reward
+    terms (``info["_reward_<name>"]`` False, the value 0), as a Gymnasium autoreset reports.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": AliengoEnv.metadata["render_fps"]}
@@ -47,6 +54,8 @@ class AliengoVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **options: Any,
     ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode={render_mode!r} is not one of {self.metadata['render_modes']} (or None)")
         self.autoreset_mode = AutoresetMode(autoreset_mode)
         if self.autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode={self.autoreset_mode} is not supported; use NEXT_STEP or SAME_STEP")
@@ -66,20 +75,45 @@ class AliengoVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._needs_reset = np.zeros(num_envs, dtype=bool)
-        self._mask = np.ones(num_envs, dtype=bool)
+
+    @property
+    def dt(self) -> float:
+        """Seconds of simulated time per :meth:`step` (0.02: 50 Hz control)."""
+        return aliengo.CONTROL_DT
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
-        """Reset all robots, or those in ``options["reset_mask"]``. ``seed``: an int (robot ``i``
-        gets ``seed + i``) or one seed per robot. ``options["command"]`` is one command for all
-        or an (N, 3) array; ``options["gait"]`` one gait or a sequence of N."""
+        """Reset all robots, or those in ``options["reset_mask"]`` (a bool array (N,) with a True).
+
+        ``seed``: an int (robot ``i`` gets ``seed + i``) or one seed per robot; only the robots
+        being reset are reseeded. ``options["command"]`` is one command for all or an (N, 3)
+        array; ``options["gait"]`` one gait or a sequence of N. The returned info masks are the
+        reset robots.
+        """
         options = dict(options or {})
-        mask = np.asarray(options.pop("reset_mask", self._mask), dtype=bool)
+        mask = self._reset_mask(options.pop("reset_mask", None))
         indices = np.flatnonzero(mask)
-        self._seed(seed)
+        seeds = self._seeds(seed)
         per_robot = self._per_robot_options(options)
+        for i in indices:
+            if seeds[i] is not None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
         self.batch.reset(indices, [self._rngs[i] for i in indices], [per_robot[i] for i in indices])
         self._needs_reset[indices] = False
-        return self._observation(), self._info(self.batch.info())
+        return self._observation(), self._info(self.batch.info(), mask)
+
+    def _reset_mask(self, mask: Any) -> np.ndarray:
+        """The robots to reset: all for ``None``, else ``mask`` checked as Gymnasium's ``SyncVectorEnv`` does."""
+        if mask is None:
+            return np.ones(self.num_envs, dtype=bool)
+        if not isinstance(mask, np.ndarray):
+            raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask).__name__}")
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
+        if mask.dtype != np.bool_:
+            raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+        if not mask.any():
+            raise ValueError(f"options['reset_mask'] must have at least one True value, got {mask}")
+        return mask.copy()
 
     def _per_robot_options(self, options: dict[str, Any]) -> list[dict[str, Any]]:
         """Split per-robot ``command`` (N, 3) and ``gait`` (N,) options; the others apply to all."""
@@ -94,13 +128,17 @@ class AliengoVectorEnv(VectorEnv):
                 out[i][key] = item
         return out
 
-    def _seed(self, seed: int | Sequence[int | None] | None) -> None:
-        if seed is None:
-            return
-        seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """One seed (or ``None``: keep the generator) per robot from ``reset``'s ``seed``."""
+        if seed is None or isinstance(seed, (int, np.integer)):
+            first = as_seed(seed)
+            return [None if first is None else first + i for i in range(self.num_envs)]
+        if isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)):
+            raise TypeError(f"seed={seed!r} must be an int, one seed per robot, or None")
+        seeds = [as_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
         if len(seeds) != self.num_envs:
             raise ValueError(f"got {len(seeds)} seeds for {self.num_envs} envs")
-        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        return seeds
 
     def step(self, actions: np.ndarray):
         actions = check_actions(actions, (self.num_envs, aliengo.NUM_JOINTS))
@@ -109,7 +147,8 @@ class AliengoVectorEnv(VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
             truncated = (self.batch.step_count >= self.max_episode_steps) & ~terminated
-        info = self._info({**self.batch.info(), **result.info})
+        raw_info = {**self.batch.info(), **result.info}
+        info = self._info(raw_info)
 
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             rows = np.flatnonzero(self._needs_reset)
@@ -120,43 +159,62 @@ class AliengoVectorEnv(VectorEnv):
             self._needs_reset = terminated | truncated
             return self._observation(), reward, terminated, truncated, info
 
-        rows = np.flatnonzero(terminated | truncated)
+        done = terminated | truncated
+        rows = np.flatnonzero(done)
         if rows.size:
-            final_obs = np.empty(self.num_envs, dtype=object)
-            final_info = np.empty(self.num_envs, dtype=object)
             observation = self._observation()
+            final_obs = np.full(self.num_envs, None, dtype=object)
             for i in rows:
                 final_obs[i] = {key: value[i] for key, value in observation.items()}
-                final_info[i] = index_info(info, i)
+            final_info = self._info(raw_info, done)
             self.batch.reset(rows, [self._rngs[i] for i in rows])
             info = _overwrite_rows(info, self._info(self.batch.info()), rows)
-            done = terminated | truncated
-            info.update(final_obs=final_obs, _final_obs=done, final_info=final_info, _final_info=done)
+            info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
         return self._observation(), reward, terminated, truncated, info
 
     def set_goals(self, commands: np.ndarray, gaits: Sequence[str | int], indices: Sequence[int] | None = None) -> None:
-        """Change the goals of robots ``indices`` (all by default): commands (K, 3), K gaits."""
-        indices = range(self.num_envs) if indices is None else indices
-        commands = np.asarray(commands, dtype=np.float64).reshape(-1, 3)
-        if len(commands) != len(indices) or len(gaits) != len(indices):
-            raise ValueError(f"got {len(commands)} commands and {len(gaits)} gaits for {len(indices)} envs")
-        for i, command, gait in zip(indices, commands, gaits):
-            self.batch.set_goal(int(i), *validated_goal(command, gait))
+        """Change the goals of robots ``indices`` (all by default): commands (K, 3), K gaits.
+
+        Every row is validated before any goal changes: a bad one raises and changes nothing.
+        """
+        indices = list(range(self.num_envs)) if indices is None else [self._robot_index(i) for i in indices]
+        commands = np.asarray(commands, dtype=np.float64)
+        if commands.ndim == 1 and commands.size == 3:
+            commands = commands[None]
+        if commands.shape != (len(indices), 3) or len(gaits) != len(indices):
+            raise ValueError(
+                f"got commands of shape {commands.shape} and {len(gaits)} gaits for {len(indices)} envs; "
+                f"expected ({len(indices)}, 3) and {len(indices)}"
+            )
+        goals = [validated_goal(command, gait) for command, gait in zip(commands, gaits)]
+        for i, goal in zip(indices, goals):
+            self.batch.set_goal(i, *goal)
+
+    def _robot_index(self, index: Any) -> int:
+        """``index`` checked as one of the robots 0..N-1."""
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
+            raise TypeError(f"robot index {index!r} must be an integer")
+        if not 0 <= index < self.num_envs:
+            raise ValueError(f"robot index {index} is outside 0..{self.num_envs - 1}")
+        return int(index)
 
     def _observation(self) -> dict[str, np.ndarray]:
         return {key: value.copy() for key, value in self.batch.observation.items()}
 
-    def _info(self, info: dict[str, Any]) -> dict[str, Any]:
-        """Gymnasium's vector info layout: each key plus a ``_key`` mask (all robots report)."""
+    def _info(self, info: dict[str, Any], mask: np.ndarray | None = None) -> dict[str, Any]:
+        """Gymnasium's vector info layout: each key plus its own ``_key`` mask (a copy of ``mask``,
+        all robots by default)."""
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else mask
         out: dict[str, Any] = {}
         for key, value in info.items():
-            out[key] = self._info(value) if isinstance(value, dict) else value
-            out[f"_{key}"] = self._mask
+            out[key] = self._info(value, mask) if isinstance(value, dict) else value
+            out[f"_{key}"] = mask.copy()
         return out
 
     def render(self) -> np.ndarray | None:
-        """An RGB frame of robot 0 (``render_mode="rgb_array"``)."""
-        if self.render_mode != "rgb_array":
+        """An RGB frame of robot 0 (``render_mode="rgb_array"``); without a render mode, a warning and ``None``."""
+        if self.render_mode is None:
+            warn_no_render_mode(self.spec, "make_vec")
             return None
         if self._renderer is None:
             from dmloco_gym.rendering import StateRenderer
@@ -171,7 +229,8 @@ class AliengoVectorEnv(VectorEnv):
 
 
 def _overwrite_rows(info: dict[str, Any], fresh: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:
-    """``info`` with ``rows`` taken from ``fresh`` (keys only ``fresh`` has are zero elsewhere)."""
+    """``info`` with ``rows`` taken from ``fresh``; reward terms of ``rows`` are 0 and masked out
+    (a reset robot reports none)."""
     out = dict(info)
     for key, value in fresh.items():
         if key.startswith("_"):
@@ -185,4 +244,7 @@ def _overwrite_rows(info: dict[str, Any], fresh: dict[str, Any], rows: np.ndarra
     for key, value in info.items():  # reward terms of a reset robot are 0
         if key.startswith("reward_"):
             out[key] = np.where(np.isin(np.arange(len(value)), rows), 0.0, value)
+            mask = np.array(info[f"_{key}"], dtype=bool, copy=True)
+            mask[rows] = False
+            out[f"_{key}"] = mask
     return out
