@@ -9,6 +9,8 @@ not import torch or diffusers.
 from __future__ import annotations
 
 import importlib
+import pickle
+import zipfile
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
@@ -32,11 +34,48 @@ zero-argument function, returning a policy."""
 
 FILE_LOADERS: dict[str, str] = {
     ".zip": "dmloco_algos.experts.policy:load_expert_file",
-    ".pt": "dmloco_algos.diffusion.loading:load_pretrained",
+    ".pt": "dmloco_algos.registry:load_checkpoint_file",
 }
 """File suffix -> ``"module:function"`` taking the path: gait-expert checkpoints (SB3 zips that
-say they are DMLoco experts; any other zip is refused) and diffusion-policy checkpoints (a
-shipped policy or a pretraining run's ``checkpoint.pt``, sampled with deterministic DDIM-5)."""
+say they are DMLoco experts; any other zip is refused) and ``.pt`` checkpoints, loaded by what
+they hold (:func:`load_checkpoint_file`)."""
+
+CHECKPOINT_LOADERS: dict[str, str] = {
+    "dmloco-bet-policy": "dmloco_algos.bet.policy:load_bet",
+    "dmloco-bet-run": "dmloco_algos.bet.policy:load_bet",
+    "transformer": "dmloco_algos.diffusion.loading:load_transformer_diffuseloco",
+    "diffusion": "dmloco_algos.diffusion.loading:load_pretrained",
+}
+"""What a ``.pt`` checkpoint holds -> its loader: BeT (bins drawn from the softmax), a DiffuseLoco
+causal-transformer diffusion policy (DDPM-10, fresh noise) or a UNet diffusion policy (a shipped
+policy or a pretraining run's ``checkpoint.pt``, deterministic DDIM-5)."""
+
+
+def checkpoint_contents(path: Path) -> str:
+    """The :data:`CHECKPOINT_LOADERS` key of a ``.pt`` file (``"diffusion"`` when it cannot tell:
+    that loader then explains what is wrong with the file)."""
+    import torch
+
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001 - any unreadable file goes to the diffusion loader's messages
+        return "diffusion"
+    if not isinstance(payload, dict):
+        return "diffusion"
+    if payload.get("kind") in CHECKPOINT_LOADERS:
+        return payload["kind"]
+    policy = payload.get("policy", payload)
+    network = policy.get("network") if isinstance(policy, dict) else None
+    return "transformer" if isinstance(network, dict) and network.get("kind") == "transformer" else "diffusion"
+
+
+def load_checkpoint_file(path: str | Path) -> Any:
+    """The policy in a ``.pt`` checkpoint, by its contents (:data:`CHECKPOINT_LOADERS`)."""
+    return _resolve(CHECKPOINT_LOADERS[checkpoint_contents(Path(path))])(path)
+
+
+DIRECTORY_LOADER: str = "dmloco_algos.deploy.runtime:load_exported"
+"""Loader of a folder holding an ``artifact.json`` (``dmloco export``'s output): the exported policy, checked."""
 
 
 def register_policy(name: str, entry_point: PolicyEntry) -> None:
@@ -52,13 +91,33 @@ def _resolve(entry: PolicyEntry) -> Callable[..., Any]:
     return partial(loader, *argument) if argument else loader
 
 
+DAMAGED_FILE_ERRORS: tuple[type[Exception], ...] = (EOFError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError)
+"""What a loader raises on a truncated or damaged file (torch's zip reader, SB3's unpickling)."""
+
+
+def _load_file(path: Path) -> Any:
+    """The policy in ``path`` from its suffix's loader; a directory or a damaged file is refused naming ``path``."""
+    if not path.is_file():
+        raise ValueError(f"{path} is a directory, not a {path.suffix} policy file")
+    try:
+        return _resolve(FILE_LOADERS[path.suffix])(path)
+    except DAMAGED_FILE_ERRORS as error:
+        reason = str(error).split(". ")[0] or type(error).__name__
+        raise ValueError(
+            f"{path} ({path.stat().st_size} bytes) is not a readable {path.suffix} policy ({reason}): "
+            "it is truncated or damaged; copy it again, or write it again with the command that made it"
+        ) from error
+
+
 def load_policy(name_or_path: str) -> BatchPolicy:
     """A policy by registered name (see :data:`POLICY_REGISTRY`) or from a file (see :data:`FILE_LOADERS`)."""
     if name_or_path in POLICY_REGISTRY:
         return as_batch_policy(_resolve(POLICY_REGISTRY[name_or_path])())
     path = Path(name_or_path)
     if path.suffix in FILE_LOADERS and path.exists():
-        return as_batch_policy(_resolve(FILE_LOADERS[path.suffix])(path))
+        return as_batch_policy(_load_file(path))
+    if (path / "artifact.json").is_file():  # a folder written by `dmloco export`
+        return as_batch_policy(_resolve(DIRECTORY_LOADER)(path))
     raise ValueError(
         f"unknown policy {name_or_path!r}: not one of {sorted(POLICY_REGISTRY)} "
         f"and not an existing {'/'.join(FILE_LOADERS)} file"

@@ -58,9 +58,11 @@ def test_datasets_root_follows_minari(tmp_path, monkeypatch):
 def test_provenance_without_a_checkout_is_the_package_version(monkeypatch):
     from dmloco_gym import __version__
 
-    assert minari_io.code_permalink().startswith("dmloco_algos/data/collection.py@")
+    assert "/blob/" in minari_io.code_permalink() and "/dmloco_algos/data/collection.py (commit " in (
+        minari_io.code_permalink()
+    )
     monkeypatch.setattr(minari_io, "checkout_root", lambda: None)  # an installed package: git is not asked
-    assert minari_io.code_permalink() == f"dmloco_algos/data/collection.py@dmloco-gym-{__version__}"
+    assert minari_io.code_permalink().startswith(f"dmloco_algos/data/collection.py@dmloco-gym-{__version__}")
 
 
 def test_dataset_ids_and_the_description_state_the_filter_used():

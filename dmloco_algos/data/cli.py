@@ -13,7 +13,7 @@ import numpy as np
 
 from dmloco_algos.common.config_cli import add_config_arguments
 from dmloco_algos.data.minari_io import DAGGER_DATASET, DART_DATASET, SAMPLE_DATASET
-from dmloco_algos.data.spec import MULTIGAIT, CollectionSpec
+from dmloco_algos.data.spec import MULTIGAIT, CollectionSpec, dataset_id_error
 from dmloco_gym.gaits import GAITS
 
 DEFAULT_EPISODES_PER_GAIT: int = 75
@@ -75,6 +75,13 @@ def refusals(args: argparse.Namespace) -> list[str]:
     out = []
     if not np.isfinite(args.action_noise) or args.action_noise < 0:
         out.append(f"--action-noise {args.action_noise} must be a finite number >= 0")
+    if args.episodes_per_gait is not None and args.episodes_per_gait < 1:
+        out.append(f"--episodes-per-gait {args.episodes_per_gait} must be at least 1 (an empty dataset is no dataset)")
+    if args.seed < 0:
+        out.append(f"--seed {args.seed} must be an integer >= 0")
+    id_error = dataset_id_error(args.dataset_id) if args.dataset_id is not None else ""
+    if id_error:
+        out.append(f"--dataset-id {args.dataset_id!r}: {id_error}")
     if args.sample:
         ignored = [
             flag
@@ -115,7 +122,9 @@ def spec_from_args(args: argparse.Namespace, driver: Any = None) -> CollectionSp
         fields = dict(names={MULTIGAIT: DART_DATASET}, per_gait=False, action_noise=args.action_noise)
     else:
         fields = {}
-    fields.setdefault("episodes_per_gait", args.episodes_per_gait or DEFAULT_EPISODES_PER_GAIT)
+    if "episodes_per_gait" not in fields:  # 0 is refused, not taken for the default
+        given = args.episodes_per_gait
+        fields["episodes_per_gait"] = DEFAULT_EPISODES_PER_GAIT if given is None else given
     if args.dataset_id:
         fields.update(names={MULTIGAIT: args.dataset_id}, per_gait=False)
     if args.random_initial_phase:

@@ -44,6 +44,10 @@ COLLECT_GROUP: int = 100
 """Collection seeds use their own groups: never the episodes the evaluation protocols run."""
 DRIVEN_GROUP: int = 110
 """Seed groups of driven collection: other commands and robots than the DART and expert datasets."""
+SCORE_GROUP: int = 120
+"""Seed groups of the reference-score episodes (:func:`reference_scores`)."""
+SCORE_EPISODES: int = 8
+"""Episodes per gait and policy behind a dataset's ``ref_min_score`` / ``ref_max_score``."""
 
 
 class LabellingExecutor:
@@ -252,6 +256,27 @@ def collect_gait(
     return kept[:wanted], run
 
 
+def mean_return(policy: Any, gait: str, spec: CollectionSpec, episodes: int = SCORE_EPISODES) -> float:
+    """Mean undiscounted return of ``policy`` acting alone (no noise, no driver) over ``episodes``
+    episodes of ``gait`` with the collection's env options and length, on the score seeds."""
+    clean = spec.replace(action_noise=0.0, driver=None, driver_name="", align_phase=True)
+    seed = episode_seed(spec.seed, SCORE_GROUP + gait_index(gait), 0)
+    recorded, _ = record_episodes(as_batch_policy(policy), registration.env_id(gait), episodes, seed, clean)
+    return float(np.mean([episode.rewards.sum() for episode in recorded]))
+
+
+def reference_scores(policies: Mapping[str, Any], spec: CollectionSpec) -> dict[str, tuple[float, float, int]]:
+    """Gait -> (ref_min_score, ref_max_score, episodes): the mean return of the reference controller (the
+    floor the experts are trained on top of) and of the gait's expert, by :func:`mean_return`."""
+    from dmloco_algos.experts.reference import ReferenceController
+
+    reference = ReferenceController()
+    return {
+        gait: (mean_return(reference, gait, spec), mean_return(policy, gait, spec), SCORE_EPISODES)
+        for gait, policy in policies.items()
+    }
+
+
 def collect(
     policies: Mapping[str, Any],
     spec: CollectionSpec,
@@ -266,15 +291,19 @@ def collect(
     :param progress: called with the number of episodes of each batch run.
     """
     names = {gait: spec.names.get(gait) or dataset_id(gait) for gait in [*policies, MULTIGAIT]}
+    scores = reference_scores(policies, spec)
     out, everything = {}, []
     for gait, policy in policies.items():
         kept, _ = collect_gait(policy, gait, spec, progress)
         everything.extend(kept)
         if spec.per_gait:
             description = describe([gait], len(kept), algorithm, spec)
-            out[names[gait]] = write_dataset(names[gait], kept, registration.env_id(gait), algorithm, description)
+            out[names[gait]] = write_dataset(
+                names[gait], kept, registration.env_id(gait), algorithm, description, spec, scores[gait]
+            )
     description = describe(list(policies), len(everything), algorithm, spec)
+    pooled = (*(float(np.mean([score[k] for score in scores.values()])) for k in (0, 1)), SCORE_EPISODES * len(scores))
     out[names[MULTIGAIT]] = write_dataset(
-        names[MULTIGAIT], everything, registration.env_id(MULTIGAIT), algorithm, description
+        names[MULTIGAIT], everything, registration.env_id(MULTIGAIT), algorithm, description, spec, pooled
     )
     return out

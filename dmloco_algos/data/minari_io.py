@@ -103,49 +103,129 @@ def checkout_root() -> Path | None:
     return root if (root / ".git").exists() and (root / "pyproject.toml").is_file() else None
 
 
+CODE_PATH: str = "dmloco_algos/data/collection.py"
+"""The collection code a dataset's ``code_permalink`` points at."""
+CODE_URL_TEMPLATE: str = "https://github.com/{repository}/blob/{commit}/" + CODE_PATH
+"""``code_permalink``'s URL; ``{repository}`` is the checkout's ``origin`` remote (left a placeholder without one)."""
+
+
+def _git(root: Path, *args: str) -> str:
+    return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+
+
 def code_permalink() -> str:
-    """The collection code at the checkout's git commit, or the package version when installed."""
+    """Where the collection code is: the URL template at the checkout's commit, the commit, and
+    whether the working tree had uncommitted changes; the package version when installed."""
     root = checkout_root()
     if root is not None:
         try:
-            commit = subprocess.run(
-                ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+            commit = _git(root, "rev-parse", "HEAD")
+            dirty = bool(_git(root, "status", "--porcelain", "--untracked-files=no"))
+            remote = subprocess.run(
+                ["git", "remote", "get-url", "origin"], cwd=root, capture_output=True, text=True
             ).stdout.strip()
-            return f"dmloco_algos/data/collection.py@{commit}"
         except (OSError, subprocess.CalledProcessError):
             pass
+        else:
+            repository = _repository(remote) or "{repository}"
+            url = CODE_URL_TEMPLATE.format(repository=repository, commit=commit)
+            tree = "working tree with uncommitted changes" if dirty else "clean working tree"
+            return f"{url} (commit {commit}, {tree})"
     from dmloco_gym import __version__
 
-    return f"dmloco_algos/data/collection.py@dmloco-gym-{__version__}"
+    return f"{CODE_PATH}@dmloco-gym-{__version__} (installed package, no git commit)"
 
 
-def write_dataset(name: str, episodes: Sequence[Episode], env_id: str, algorithm: str, description: str):
+def _repository(remote: str) -> str:
+    """``owner/name`` of a GitHub remote URL (empty for any other)."""
+    for prefix in ("https://github.com/", "git@github.com:"):
+        if remote.startswith(prefix):
+            return remote[len(prefix) :].removesuffix(".git")
+    return ""
+
+
+def requirements() -> list[str]:
+    """The packages (pip style) that rebuild a dataset's env: this package and the simulator it ran on."""
+    import mujoco
+
+    from dmloco_gym import __version__
+
+    return [f"dmloco-gym=={__version__}", f"mujoco=={mujoco.__version__}"]
+
+
+def recorded_env_options(spec: CollectionSpec) -> dict[str, Any]:
+    """The env options a dataset's ``env_spec`` records: those the collection's envs were made with
+    (randomization on, ``spec.env_options``), less the privileged observation the dataset does not store."""
+    return {"randomize": True, **spec.env_options}
+
+
+def write_dataset(
+    name: str,
+    episodes: Sequence[Episode],
+    env_id: str,
+    algorithm: str,
+    description: str,
+    spec: CollectionSpec | None = None,
+    ref_scores: tuple[float, float, int] | None = None,
+):
     """Write episodes as a Minari dataset ``name`` (replacing an older copy); returns it.
 
-    :param env_id: the env the episodes ran in, recorded as the dataset's env and eval env.
+    :param env_id: the env the episodes ran in, recorded as the dataset's env and eval env with
+        the options of ``spec`` (:func:`recorded_env_options`) and its episode length.
     :param algorithm: how the dataset's metadata names what collected it.
+    :param spec: the collection; None: the env id's registered options.
+    :param ref_scores: (ref_min_score, ref_max_score, episodes): mean returns of the reference
+        controller and of the experts over that many episodes (see :func:`~dmloco_algos.data.collection.reference_scores`).
     """
+    import warnings
+
     import minari
 
     if name in minari.list_local_datasets():
         minari.delete_dataset(name)
-    env = gym.make(env_id)
-    dataset = minari.create_dataset_from_buffers(
-        dataset_id=name,
-        buffer=[episode.to_buffer(i) for i, episode in enumerate(episodes)],
-        env=env.spec,
-        eval_env=env.spec,
-        algorithm_name=algorithm,
-        author="DMLoco-Gym",
-        author_email="the DMLoco-Gym issue tracker",
-        code_permalink=code_permalink(),
-        description=description,
-        data_format="hdf5",
-        observation_space=_policy_space(env),
-        action_space=env.action_space,
-    )
+    options = recorded_env_options(spec) if spec is not None else {}
+    steps = {"max_episode_steps": spec.steps} if spec is not None else {}
+    env = gym.make(env_id, **steps, **options)
+    scores = {}
+    if ref_scores:
+        scores = dict(
+            ref_min_score=ref_scores[0], ref_max_score=ref_scores[1], num_episodes_average_score=ref_scores[2]
+        )
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*author_email.*")  # none: a missing address beats a fake one
+        dataset = minari.create_dataset_from_buffers(
+            dataset_id=name,
+            buffer=[episode.to_buffer(i) for i, episode in enumerate(episodes)],
+            env=env.spec,
+            eval_env=env.spec,
+            algorithm_name=algorithm,
+            author="DMLoco-Gym",
+            code_permalink=code_permalink(),
+            description=description,
+            data_format="hdf5",
+            observation_space=_policy_space(env),
+            action_space=env.action_space,
+            requirements=requirements(),
+            **scores,
+        )
     env.close()
+    _describe_namespace()
     return dataset
+
+
+NAMESPACE_DESCRIPTION: str = (
+    "Aliengo quadruped locomotion demonstrations from DMLoco-Gym (MuJoCo): trot, bound, pace and pronk "
+    "gait experts (PPO residuals on a clock-driven reference controller), their DART and DAgger variants. "
+    "Observations are the policy-facing 'state' (42) and 'goal' (7) frames; infos carry the expert's label "
+    "'expert_action'. Rebuild with `dmloco collect`."
+)
+
+
+def _describe_namespace() -> None:
+    """Fill ``namespace_metadata.json`` of :data:`NAMESPACE` (Minari writes it empty)."""
+    from minari.namespace import update_namespace_metadata
+
+    update_namespace_metadata(NAMESPACE, description=NAMESPACE_DESCRIPTION, rebuild_commands=REBUILD_COMMANDS)
 
 
 def _policy_space(env: gym.Env) -> gym.spaces.Dict:
@@ -153,7 +233,7 @@ def _policy_space(env: gym.Env) -> gym.spaces.Dict:
 
 
 def describe(gaits: Sequence[str], episodes: int, algorithm: str, spec: CollectionSpec) -> str:
-    """The dataset's Minari description: what was collected, how, and the filter."""
+    """The dataset's Minari description, generated from ``spec``: what was collected, how, the filter, the env options."""
     seconds = spec.steps * 0.02
     if spec.driven:
         source = (
@@ -168,13 +248,13 @@ def describe(gaits: Sequence[str], episodes: int, algorithm: str, spec: Collecti
             if spec.action_noise
             else "infos['expert_action'] repeats the expert's action for every frame. "
         )
-        source = (
-            f"{episodes} complete {seconds:g} s episodes at 50 Hz collected with {algorithm}. Kept only "
-            f"episodes without a fall whose gait accuracy is >= {spec.keep_gait_accuracy:g}. {noise}"
-        )
+        kept = f"Kept only episodes without a fall whose gait accuracy is >= {spec.keep_gait_accuracy:g}. "
+        source = f"{episodes} complete {seconds:g} s episodes at 50 Hz collected with {algorithm}. {kept}{noise}"
+    options = ", ".join(f"{key}={value!r}" for key, value in sorted(recorded_env_options(spec).items()))
     return (
         f"Aliengo ({', '.join(gaits)}) demonstrations from DMLoco-Gym: {source}"
-        "Commands uniform in vx [-1, 1], vy [-0.6, 0.6] m/s, wz [-0.5, 0.5] rad/s, domain randomization on. "
+        "Commands uniform in vx [-1, 1], vy [-0.6, 0.6] m/s, wz [-0.5, 0.5] rad/s. "
+        f"Env options: {options} (recorded in env_spec). Seed {spec.seed}. "
         "Observations: policy-facing frames 'state' (42) and 'goal' (7); infos: gait, command, "
         "foot_contact, base_lin_vel, base_ang_vel, randomization, expert_action."
     )

@@ -130,13 +130,26 @@ def _check_env_options(options: Mapping[str, Any]) -> None:
 def _check_names(names: Mapping[str, str]) -> None:
     if not names:
         return
-    from minari.dataset.minari_dataset import parse_dataset_id
-
     unknown = sorted(set(names) - {*GAITS, MULTIGAIT})
     if unknown:
         raise ValueError(f"names has keys {unknown}; keys are gaits {list(GAITS)} and {MULTIGAIT!r}")
     for key, name in names.items():
-        try:
-            parse_dataset_id(name)
-        except Exception as error:  # minari raises its own error types for malformed ids
-            raise ValueError(f"names[{key!r}]={name!r} is not a Minari dataset id ({error})") from error
+        error = dataset_id_error(name)
+        if error:
+            raise ValueError(f"names[{key!r}]={name!r}: {error}")
+
+
+DATASET_ID_FORM: str = "NAMESPACE/NAME-vVERSION, e.g. dmloco/aliengo-multigait-v0"
+
+
+def dataset_id_error(name: str) -> str:
+    """Why ``name`` is not a Minari dataset id (``namespace/name-v0``), or ``""`` when it is one."""
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    try:
+        parse_dataset_id(name)
+    except TypeError:  # minari's parser fails this way on a missing or non-numeric -vN
+        return f"not a Minari dataset id: it lacks the -vN version suffix; ids read {DATASET_ID_FORM}"
+    except Exception as error:  # minari raises its own error types for other malformed ids
+        return f"not a Minari dataset id ({error}); ids read {DATASET_ID_FORM}"
+    return ""

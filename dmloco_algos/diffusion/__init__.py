@@ -27,6 +27,8 @@ _EXPORTS: dict[str, str] = {
     "PretrainConfig": "config",
     "SamplerConfig": "config",
     "UnetConfig": "config",
+    "TransformerConfig": "config",
+    "TransformerDenoiser": "transformer",
     "ConditionalUnet1D": "network",
     "count_parameters": "network",
     "AffineNormalizer": "normalizer",

@@ -22,18 +22,28 @@ class DiffusionBatchPolicy:
     ``policy(obs) -> actions`` with ``obs`` a dict of (N, To, ...) histories and actions (N, Da).
     With Ta > 1 every robot plays its sampled chunk open-loop, one action per call, and samples
     a new chunk after Ta calls (or after :meth:`reset` for its row), as in the paper's
-    action-horizon ablation. (An env that auto-resets a robot mid-chunk, after a fall, finishes
+    action-horizon ablation. With ``action_steps`` n < Ta only the first n actions of each
+    chunk are played before sampling again (receding horizon, as DiffuseLoco runs its 8-step
+    chunks). (An env that auto-resets a robot mid-chunk, after a fall, finishes
     the old chunk first; the evaluation no longer counts a fallen robot.)
 
     :param policy: the diffusion policy (put in eval mode).
     :param deterministic: fixed, seeded noise (the evaluation default); else stochastic sampling.
     :param seed: seeds the generator of stochastic sampling (reproducible runs).
+    :param action_steps: actions played per sampled chunk, 1 .. Ta; None: the policy's
+        ``metadata["action_steps"]`` (``dmloco pretrain --action-steps``), else the whole chunk.
     """
 
     privileged_obs: bool = False
 
-    def __init__(self, policy: DiffusionPolicy, deterministic: bool = True, seed: int = 0) -> None:
+    def __init__(
+        self, policy: DiffusionPolicy, deterministic: bool = True, seed: int = 0, action_steps: int | None = None
+    ) -> None:
         self.policy = policy.eval()
+        horizon = policy.layout.action_horizon
+        self.action_steps: int = int(action_steps or policy.metadata.get("action_steps") or horizon)
+        if not 1 <= self.action_steps <= horizon:
+            raise ValueError(f"action_steps={self.action_steps} must be in [1, action_horizon={horizon}]")
         self.history_length: int = policy.layout.history_length
         self.deterministic = deterministic
         self.generator = torch.Generator().manual_seed(seed)
@@ -46,7 +56,7 @@ class DiffusionBatchPolicy:
         if self._plan is None or len(self._plan) != rows:
             self._plan = np.zeros((rows, horizon, self.policy.layout.action_dim), dtype=np.float32)
             self._cursor = np.full(rows, horizon)
-        stale = np.flatnonzero(self._cursor >= horizon)
+        stale = np.flatnonzero(self._cursor >= self.action_steps)
         if stale.size:
             history = {key: torch.as_tensor(np.asarray(observation[key])[stale]) for key in ("state", "goal")}
             with torch.inference_mode():

@@ -138,13 +138,21 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no diffusion-policy checkpoint at {path}")
+    if not path.is_file():
+        raise ValueError(f"{path} is a directory, not a diffusion-policy checkpoint file")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as error:
+        if "Unsupported global" not in str(error):  # not a pickle of objects: random or damaged bytes
+            raise _unreadable(path, "not a pickle torch.load reads") from error
         raise ValueError(
             f"{path} is not a DMLoco diffusion checkpoint (it holds objects weights_only refuses); "
             f"a Stable-Baselines3 policy file from DiffusionPolicy.save loads with DiffusionPolicy.load"
         ) from error
+    except EOFError as error:
+        raise _unreadable(path, "it ends before its data") from error
+    except RuntimeError as error:  # torch's zip reader: truncated, or not a torch.save zip
+        raise _unreadable(path, str(error).split(". ")[0]) from error
     if not isinstance(payload, dict) or "format_version" not in payload:
         raise ValueError(f"{path} is not a DMLoco diffusion checkpoint (no format_version)")
     version = payload["format_version"]
@@ -154,6 +162,13 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
             f"(and upgrades {UPGRADABLE_VERSIONS}): {path} was written by another version of dmloco_algos.diffusion"
         )
     return upgrade_payload(payload)
+
+
+def _unreadable(path: Path, reason: str) -> ValueError:
+    return ValueError(
+        f"{path} ({path.stat().st_size} bytes) is not a readable diffusion-policy checkpoint ({reason}): "
+        "it is empty, truncated or damaged: copy it again, or write it again with the command that made it"
+    )
 
 
 def upgrade_payload(payload: dict[str, Any]) -> dict[str, Any]:

@@ -13,18 +13,23 @@ from dmloco_algos.common.config_cli import add_config_arguments, config_flags, c
 DEFAULT_RUN_DIR = Path("runs/pretrain")
 
 PRETRAIN_FIELDS: tuple[str, ...] = (
+    "model",
     "dataset",
     "steps",
     "batch_size",
     "learning_rate",
     "history_length",
     "action_horizon",
+    "action_steps",
+    "num_train_timesteps",
     "warmup_steps",
     "init_from",
     "checkpoint_every",
     "seed",
 )
 """The :class:`~dmloco_algos.diffusion.config.PretrainConfig` fields ``dmloco pretrain`` takes as flags."""
+SHIPPED_NAMES: dict[str, str] = {"unet": "dmloco-pretrained", "transformer": "diffuseloco"}
+"""The manifest entry ``--ship`` records per ``--model``."""
 FLAGS: dict[str, str] = {"history_length": "--state-horizon"}
 """Flags that keep their name after a field was renamed."""
 
@@ -33,7 +38,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``pretrain``."""
     from dmloco_algos.diffusion.config import PretrainConfig  # light: no torch at registration
 
-    parser = subparsers.add_parser("pretrain", help="pretrain the diffusion policy on an expert dataset")
+    parser = subparsers.add_parser(
+        "pretrain",
+        help="pretrain the diffusion policy (--model unet: DMLoco; transformer: DiffuseLoco) on an expert dataset",
+    )
     parser.add_argument("--run-dir", type=Path, default=DEFAULT_RUN_DIR, help="checkpoints, summary, TensorBoard logs")
     parser.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     add_config_arguments(parser, PretrainConfig, only=PRETRAIN_FIELDS, flags=FLAGS, metavar={"init_from": "CHECKPOINT"})
@@ -68,5 +76,6 @@ def run_pretrain(args: argparse.Namespace) -> int:
         f"{summary['wall_time_s']:.0f} s, peak {summary['peak_memory_mb']:.0f} MB)"
     )
     if args.ship:
-        print(f"shipped {ship(args.run_dir, args.ship, command=pretrain_command(config, args.run_dir, args.ship))}")
+        name = SHIPPED_NAMES[config.model]
+        print(f"shipped {ship(args.run_dir, args.ship, pretrain_command(config, args.run_dir, args.ship), name)}")
     return 0

@@ -1,6 +1,8 @@
 """Configuration dataclasses of the diffusion package (no torch import: the ``dmloco`` CLI reads them).
 
-* :class:`UnetConfig`: sizes of the noise-prediction network;
+* :class:`UnetConfig`: sizes of the noise-prediction network (the default 1-D UNet);
+* :class:`TransformerConfig`: sizes of the causal-transformer noise predictor (DiffuseLoco's);
+  :func:`network_config_from_dict` reads either back from a checkpoint;
 * :class:`SamplerConfig`: how actions are sampled (scheduler, steps, eta, the fixed noise's seed);
 * :class:`PretrainConfig`: hyperparameters of an offline pretraining run.
 """
@@ -8,7 +10,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any
+from typing import Any, ClassVar
 
 PRETRAINED_DATASET: str = "dmloco/aliengo-multigait-dart-v0"
 """The default pretraining dataset, DART with sigma 0.1 (``dmloco collect --action-noise 0.1
@@ -68,6 +70,9 @@ class UnetConfig:
         (1: no padding, the default; see :mod:`dmloco_algos.diffusion.network` on Ta = 1).
     """
 
+    kind: ClassVar[str] = "unet"
+    """The ``network.kind`` of checkpoints (not stored for a UNet: old checkpoints have no kind)."""
+
     down_dims: tuple[int, ...] = (64, 128, 256)
     kernel_size: int = 5
     n_groups: int = 8
@@ -97,6 +102,63 @@ class UnetConfig:
         return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
 
 
+@dataclass(frozen=True)
+class TransformerConfig:
+    """Sizes of :class:`~dmloco_algos.diffusion.transformer.TransformerDenoiser`, the causal
+    transformer denoiser of DiffuseLoco (Huang et al. 2024; Diffusion Policy's ``TransformerForDiffusion``).
+
+    :param n_layers: decoder layers (DiffuseLoco: 6).
+    :param n_heads: attention heads (must divide ``embed_dim``).
+    :param embed_dim: token size E of the action, step and observation tokens (64: 0.45 M parameters;
+        a training step at batch 256, To 30, Ta 8 took 0.69 s on one loaded CPU thread, 1.8 s at E = 128).
+    :param n_cond_layers: transformer-encoder layers over the conditioning tokens (0: a per-token MLP).
+    :param attn_dropout: dropout in attention and feed-forward blocks (training only).
+    :param embed_dropout: dropout on the token embeddings (training only).
+    """
+
+    kind: ClassVar[str] = "transformer"
+
+    n_layers: int = 6
+    n_heads: int = 4
+    embed_dim: int = 64
+    n_cond_layers: int = 0
+    attn_dropout: float = 0.1
+    embed_dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("n_layers", "n_heads", "embed_dim"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
+        if self.n_cond_layers < 0:
+            raise ValueError(f"n_cond_layers={self.n_cond_layers} must be >= 0")
+        if self.embed_dim % self.n_heads:
+            raise ValueError(f"n_heads={self.n_heads} must divide embed_dim={self.embed_dim}")
+        for name in ("attn_dropout", "embed_dropout"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"{name}={getattr(self, name)} must be in [0, 1)")
+
+    def to_dict(self) -> dict[str, object]:
+        return {"kind": self.kind, **asdict(self)}
+
+
+NetworkConfig = UnetConfig | TransformerConfig
+"""The sizes of either noise predictor; ``kind`` says which (``network.kind`` in a checkpoint)."""
+NETWORK_KINDS: dict[str, type[UnetConfig] | type[TransformerConfig]] = {
+    "unet": UnetConfig,
+    "transformer": TransformerConfig,
+}
+"""``network.kind`` -> its config class (``dmloco pretrain --model``)."""
+
+
+def network_config_from_dict(data: dict[str, Any]) -> NetworkConfig:
+    """The network config a checkpoint's ``network`` dict describes (no ``kind``: a UNet, as before kinds existed)."""
+    data = dict(data)
+    kind = data.pop("kind", UnetConfig.kind)
+    if kind not in NETWORK_KINDS:
+        raise ValueError(f"network kind={kind!r} is not one of {sorted(NETWORK_KINDS)}")
+    return NETWORK_KINDS[kind](**data)
+
+
 @dataclass
 class PretrainConfig:
     """Hyperparameters of one pretraining run (the paper's: batch 512, lr 3e-4, 100 diffusion steps, To = 30).
@@ -105,7 +167,9 @@ class PretrainConfig:
         whose episodes are pooled (a DAgger round aggregates its data with the earlier rounds').
     :param history_length: To, frames of history the policy reads (paper: 30; ablation 1 .. 50;
         ``dmloco pretrain --state-horizon``).
-    :param action_horizon: Ta, actions per sample (paper: 1; ablation up to 16).
+    :param action_horizon: Ta, actions per sample (paper: 1; ablation up to 16; DiffuseLoco: 8).
+    :param action_steps: actions of each sampled chunk executed before sampling again (receding
+        horizon; stored with the policy, the evaluation plays it); 0: the whole chunk, open-loop.
     :param batch_size: windows per optimizer step.
     :param learning_rate: AdamW peak learning rate.
     :param weight_decay: AdamW weight decay.
@@ -120,7 +184,10 @@ class PretrainConfig:
     :param ema_power: EMA warm-up power: decay = 1 - (1 + n)^-power after n updates.
     :param ema_max_decay: the EMA decay never exceeds this.
     :param num_train_timesteps: K, diffusion steps of the training noise schedule.
+    :param model: the noise predictor: ``"unet"`` (DMLoco's 1-D UNet, sizes ``unet``) or
+        ``"transformer"`` (DiffuseLoco's causal transformer, sizes ``transformer``).
     :param unet: network sizes (:class:`UnetConfig`; the default is the authors' ~5 M parameters).
+    :param transformer: network sizes of ``model="transformer"`` (:class:`TransformerConfig`).
     :param seed: seeds the split, the initial weights and every draw of the loop.
     :param num_threads: torch CPU threads (1: the machine is shared, and runs repeat exactly).
     :param init_from: a policy or pretraining-run checkpoint whose weights and normalizer start
@@ -131,6 +198,7 @@ class PretrainConfig:
     dataset: str = PRETRAINED_DATASET
     history_length: int = 30
     action_horizon: int = 1
+    action_steps: int = 0
     batch_size: int = 512
     learning_rate: float = 3e-4
     weight_decay: float = 1e-6
@@ -145,7 +213,9 @@ class PretrainConfig:
     ema_power: float = 0.75
     ema_max_decay: float = 0.9999
     num_train_timesteps: int = 100
+    model: str = "unet"
     unet: UnetConfig = field(default_factory=UnetConfig)
+    transformer: TransformerConfig = field(default_factory=TransformerConfig)
     seed: int = 0
     num_threads: int = 1
     init_from: str = ""
@@ -155,9 +225,23 @@ class PretrainConfig:
         """The Minari ids named by :attr:`dataset`."""
         return [name.strip() for name in self.dataset.split(",") if name.strip()]
 
+    @property
+    def network_config(self) -> NetworkConfig:
+        """The sizes of the network :attr:`model` names."""
+        return self.transformer if self.model == TransformerConfig.kind else self.unet
+
     def __post_init__(self) -> None:
         if isinstance(self.unet, dict):
             self.unet = UnetConfig(**self.unet)
+        if isinstance(self.transformer, dict):
+            self.transformer = TransformerConfig(**{k: v for k, v in self.transformer.items() if k != "kind"})
+        if self.model not in NETWORK_KINDS:
+            hint = " (BeT is `dmloco pretrain-bet`)" if self.model == "bet" else ""
+            raise ValueError(f"model={self.model!r} must be one of {sorted(NETWORK_KINDS)}{hint}")
+        if not 0 <= self.action_steps <= self.action_horizon:
+            raise ValueError(
+                f"action_steps={self.action_steps} must be in [0, action_horizon={self.action_horizon}] (0: the whole chunk)"
+            )
         self.adam_betas = tuple(float(b) for b in self.adam_betas)
         for name in (
             "history_length",
@@ -175,10 +259,13 @@ class PretrainConfig:
                 raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
         if self.warmup_steps < 0:
             raise ValueError(f"warmup_steps={self.warmup_steps} must be >= 0")
+        if self.seed < 0:
+            raise ValueError(f"seed={self.seed} must be a non-negative integer")
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data["unet"] = self.unet.to_dict()
+        data["transformer"] = self.transformer.to_dict()
         data["adam_betas"] = list(self.adam_betas)
         return data
 

@@ -82,7 +82,7 @@ class SameConv1d(nn.Conv1d):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         length, reach = x.shape[-1], self.padding[0]
         if length == 1:  # only the centre tap meets data: a plain matrix product
-            return F.linear(x.squeeze(-1), self._trimmed_weight(1).squeeze(-1), self.bias).unsqueeze(-1)
+            return F.linear(x.flatten(1), self._trimmed_weight(1).squeeze(-1), self.bias).unsqueeze(-1)
         if length > reach:
             return super().forward(x)
         return F.conv1d(x, self._trimmed_weight(length), self.bias, padding=length - 1)
@@ -94,14 +94,20 @@ class SameConv1d(nn.Conv1d):
     def _trimmed_weight(self, length: int) -> torch.Tensor:
         """The 2 L - 1 central taps (C_out, C_in, 2 L - 1)."""
         reach = self.padding[0]
-        if torch.is_grad_enabled() and self.weight.requires_grad:
-            return self.weight[..., reach - length + 1 : reach + length]  # training: autograd through the slice
+        if (torch.is_grad_enabled() and self.weight.requires_grad) or _tracing():
+            # training: autograd through the slice; export and compilers: no cache keyed on data pointers
+            return self.weight[..., reach - length + 1 : reach + length]
         key = (self.weight._version, self.weight.data_ptr())
         cached = self._trimmed.get(length)
         if cached is None or cached[0] != key:
             cached = (key, self.weight[..., reach - length + 1 : reach + length].contiguous())
             self._trimmed[length] = cached
         return cached[1]
+
+
+def _tracing() -> bool:
+    """Whether torch.export, torch.compile or the TorchScript tracer (ONNX export) is capturing a graph."""
+    return torch.compiler.is_compiling() or torch.jit.is_tracing()
 
 
 class Conv1dBlock(nn.Module):
@@ -226,10 +232,30 @@ class ConditionalUnet1D(nn.Module):
 
     def denoise(self, sample: torch.Tensor, timestep: torch.Tensor | int, obs_embedding: torch.Tensor) -> torch.Tensor:
         """epsilon (B, Ta, Da) for the noisy ``sample`` (B, Ta, Da) at step ``timestep`` (B,) or scalar."""
-        batch, horizon, _ = sample.shape
-        steps = torch.as_tensor(timestep, device=sample.device).reshape(-1).expand(batch)
+        steps = torch.as_tensor(timestep, device=sample.device).reshape(-1).expand(sample.shape[0])
         cond = torch.cat([self.step_encoder(steps), obs_embedding], dim=-1)
-        films = iter(self.film(cond).split(self._film_sizes, dim=-1))
+        return self.denoise_conditioned(sample, self.film(cond))
+
+    def conditioning(self, timesteps: torch.Tensor, obs_embedding: torch.Tensor) -> torch.Tensor:
+        """The FiLM parameters (K, B, F) of every residual block for K ``timesteps`` (K,) at once.
+
+        What :meth:`denoise` computes per call, precomputed once per action for a whole sampling
+        chain: the FiLM layer is ``Linear(Mish([step embedding, obs embedding]))`` and Mish acts
+        per element, so it splits into a step part (K, F), the same for every observation, and an
+        observation part (B, F), the same for every step; one matrix product each instead of K
+        over the concatenation. (The result equals :meth:`denoise`'s up to float rounding, ~1e-7.)
+        """
+        linear = self.film[1]
+        step_dim = self.config.step_embed_dim
+        step_part = F.linear(F.mish(self.step_encoder(timesteps.reshape(-1))), linear.weight[:, :step_dim], linear.bias)
+        obs_part = F.linear(F.mish(obs_embedding), linear.weight[:, step_dim:])
+        return step_part[:, None] + obs_part[None]
+
+    def denoise_conditioned(self, sample: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+        """epsilon (B, Ta, Da) for the noisy ``sample`` (B, Ta, Da) given one step's FiLM parameters
+        ``film`` (B, F) (a row of :meth:`conditioning`)."""
+        horizon = sample.shape[1]
+        films = iter(film.split(self._film_sizes, dim=-1))
         x = F.pad(sample.transpose(1, 2), (0, max(0, self.config.min_length - horizon)))
         skips, halved = [], []
         for level, (first, second, downsample) in enumerate(self.down):

@@ -5,7 +5,8 @@ Ta action horizon, Da action size (12).
 
 The policy is assembled from parts given by configuration (Diffusion Policy style): the
 noise-prediction network (:class:`~dmloco_algos.diffusion.network.ConditionalUnet1D`, built
-from a :class:`UnetConfig` or passed in), the training noise scheduler (``DDPMScheduler``: 100
+from a :class:`UnetConfig` or passed in; or DiffuseLoco's causal transformer,
+:class:`~dmloco_algos.diffusion.transformer.TransformerDenoiser`, from a ``TransformerConfig``), the training noise scheduler (``DDPMScheduler``: 100
 steps, ``squaredcos_cap_v2``, epsilon prediction, clean sample clipped to [-1, 1]) and a
 sampling scheduler built from the same betas: DDIM (default, 5 steps: timesteps 80, 60, 40,
 20, 0, eta = 0) or DDPM with any number of steps. Changing the sampler is a configuration
@@ -50,6 +51,7 @@ from diffusers import DDPMScheduler
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import get_device
+from torch import nn
 
 from dmloco_algos.diffusion.checkpoint import (
     FORMAT_VERSION,
@@ -60,8 +62,9 @@ from dmloco_algos.diffusion.checkpoint import (
     layout_of_spaces,
     read_policy_payload,
 )
-from dmloco_algos.diffusion.config import SAMPLERS, SamplerConfig, UnetConfig
+from dmloco_algos.diffusion.config import SAMPLERS, NetworkConfig, SamplerConfig, network_config_from_dict
 from dmloco_algos.diffusion.network import ConditionalUnet1D
+from dmloco_algos.diffusion.networks import build_network
 from dmloco_algos.diffusion.normalizer import PolicyNormalizer
 from dmloco_algos.diffusion.sampling import DDIMGrid, sample_chain
 from dmloco_algos.diffusion.schedulers import make_noise_scheduler, make_sampling_scheduler, scheduler_config
@@ -84,7 +87,9 @@ class DiffusionPolicy(BasePolicy):
     :param observation_space: history observation space: ``state`` (To, Ds), ``goal`` (To, Dg)
         (``FrameHistory(env, To).observation_space``; extra keys are ignored).
     :param action_space: ``Box(-1, 1, (Da,))``; sampled actions are clipped to it.
-    :param unet: sizes of the noise predictor (:class:`UnetConfig`; the authors' ~5 M parameters when None).
+    :param unet: sizes of the noise predictor: a :class:`UnetConfig` (the authors' ~5 M parameters when
+        None) or a :class:`~dmloco_algos.diffusion.config.TransformerConfig` (DiffuseLoco's causal
+        transformer, :mod:`dmloco_algos.diffusion.transformer`); the network is built by ``build_network``.
     :param noise_scheduler_config: the training ``DDPMScheduler``'s config
         (:func:`~dmloco_algos.diffusion.schedulers.scheduler_config`; :func:`make_noise_scheduler`'s when None).
     :param normalizer_statistics: ``PolicyNormalizer.state_dict()`` (fit with :meth:`PolicyNormalizer.fit`
@@ -100,13 +105,13 @@ class DiffusionPolicy(BasePolicy):
         self,
         observation_space: spaces.Dict,
         action_space: spaces.Box,
-        unet: UnetConfig | None = None,
+        unet: NetworkConfig | None = None,
         noise_scheduler_config: dict[str, Any] | None = None,
         normalizer_statistics: dict[str, torch.Tensor] | None = None,
         action_horizon: int = 1,
         sampler: SamplerConfig | None = None,
         metadata: dict[str, Any] | None = None,
-        network: ConditionalUnet1D | None = None,
+        network: nn.Module | None = None,
     ) -> None:
         super().__init__(observation_space, action_space, squash_output=False)
         self.layout = ObservationLayout(
@@ -114,7 +119,7 @@ class DiffusionPolicy(BasePolicy):
         )
         layout = self.layout
         if network is None:
-            network = ConditionalUnet1D(layout.action_dim, layout.obs_dim, layout.history_length, unet)
+            network = build_network(layout.action_dim, layout.obs_dim, layout.history_length, unet)
         elif unet is not None and network.config != unet:
             raise ValueError(f"network has sizes {network.config} but unet={unet}")
         check_layout(
@@ -139,7 +144,7 @@ class DiffusionPolicy(BasePolicy):
     def build(
         cls,
         layout: ObservationLayout,
-        unet: UnetConfig | None = None,
+        unet: NetworkConfig | None = None,
         num_train_timesteps: int = 100,
         sampler: SamplerConfig | None = None,
     ) -> DiffusionPolicy:
@@ -167,7 +172,7 @@ class DiffusionPolicy(BasePolicy):
             "metadata": dict(self.metadata),
         }
 
-    def with_network(self, network: ConditionalUnet1D) -> DiffusionPolicy:
+    def with_network(self, network: ConditionalUnet1D | nn.Module) -> DiffusionPolicy:
         """A policy around ``network`` (e.g. a training run's EMA copy) that shares this one's
         normalizer module, scheduler config and sampler."""
         params = self._get_constructor_parameters()
@@ -225,11 +230,14 @@ class DiffusionPolicy(BasePolicy):
         """The sampling loop: a^K = ``noise`` (B, Ta, Da), conditioned on the encoded history
         ``obs_embedding`` (B, E), stepped by the sampling scheduler to a^0; returns normalized
         actions (B, Ta, Da). DDPM's per-step noise (and DDIM's with eta > 0) comes from ``generator``."""
-        if self._ddim_grid is not None:  # the DDIM chain DPPO finetunes (bit-identical to diffusers' DDIM)
-            grid = self._ddim_grid
-            denoise = lambda k, x: self.network.denoise(x, grid.timesteps[k], obs_embedding)  # noqa: E731
-            return sample_chain(denoise, noise, grid, eta=self.sampler.eta, generator=generator).action
         scheduler = self.sampling_scheduler
+        # one step at a time through ``network.denoise``: the arithmetic DPPO's actor runs, so a
+        # finetuned policy acts bit for bit as it did in training (``conditioning`` precomputes the
+        # FiLM terms for export graphs; it agrees only to rounding, ~1e-7)
+        if self._ddim_grid is not None:  # the DDIM chain DPPO finetunes (bit-identical to diffusers' DDIM)
+            timesteps = self._ddim_grid.timesteps
+            denoise = lambda k, x: self.network.denoise(x, timesteps[k], obs_embedding)  # noqa: E731
+            return sample_chain(denoise, noise, self._ddim_grid, eta=self.sampler.eta, generator=generator).action
         action = noise
         for k in scheduler.timesteps:
             epsilon = self.network.denoise(action, k, obs_embedding)
@@ -334,7 +342,7 @@ class DiffusionPolicy(BasePolicy):
         policy = cls(
             layout.observation_space(),
             layout.action_space(),
-            UnetConfig(**payload["network"]),
+            network_config_from_dict(payload["network"]),
             payload["scheduler"],
             payload["normalizer"],
             action_horizon=layout.action_horizon,

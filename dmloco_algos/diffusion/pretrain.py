@@ -59,10 +59,12 @@ __all__ = ["EMA", "PretrainConfig", "cosine_with_warmup", "pretrain", "read_summ
 
 
 class EMA:
-    """Exponential moving average of a network's weights, with the warm-up schedule of Diffusion Policy.
+    """Exponential moving average of a network's weights: diffusers' ``EMAModel`` with the warm-up of Diffusion Policy.
 
-    After n updates the decay is ``min(max_decay, 1 - (1 + n)^-power)``: about 0.99 after 500
-    updates, 0.999 after 10,000 (power 0.75), so short runs are not stuck near the initial weights.
+    After n updates the decay is ``min(max_decay, 1 - (1 + n)^-power)`` (``EMAModel`` with
+    ``use_ema_warmup=True, inv_gamma=1``): about 0.99 after 500 updates, 0.999 after 10,000
+    (power 0.75), so short runs are not stuck near the initial weights. ``network`` holds the
+    averages as a module (for validation, checkpoints and shipping).
 
     :param network: the network being trained (copied; the copy holds the averages).
     :param power: warm-up power.
@@ -70,38 +72,48 @@ class EMA:
     """
 
     def __init__(self, network: nn.Module, power: float = 0.75, max_decay: float = 0.9999) -> None:
+        from diffusers.training_utils import EMAModel
+
         self.network = copy.deepcopy(network).requires_grad_(False).eval()
-        self.power, self.max_decay = power, max_decay
-        self.updates = 0
+        self.average = EMAModel(
+            self.network.parameters(), decay=max_decay, use_ema_warmup=True, inv_gamma=1.0, power=power, foreach=True
+        )
+
+    @property
+    def updates(self) -> int:
+        """Updates so far."""
+        return int(self.average.optimization_step)
 
     def decay(self) -> float:
-        return min(self.max_decay, 1.0 - (1.0 + self.updates) ** -self.power)
+        """The decay the next update uses."""
+        return float(self.average.get_decay(self.average.optimization_step + 1))
 
     @torch.no_grad()
     def update(self, network: nn.Module) -> None:
-        decay = self.decay()
-        for average, current in zip(self.network.parameters(), network.parameters()):
-            average.mul_(decay).add_(current.detach(), alpha=1.0 - decay)
-        self.updates += 1
+        """Move the averages towards ``network``'s weights."""
+        self.average.step(network.parameters())
+        # not ``EMAModel.copy_to``: it writes through ``.data``, which leaves the tensors' version
+        # counters alone, and a later forward pass on CPU then ran on stale cached weights
+        for average, shadow in zip(self.network.parameters(), self.average.shadow_params):
+            average.copy_(shadow)
 
     def state_dict(self) -> dict[str, Any]:
         return {"weights": self.network.state_dict(), "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.network.load_state_dict(state["weights"])
-        self.updates = int(state["updates"])
+        self.average.shadow_params = [param.detach().clone() for param in self.network.parameters()]
+        self.average.optimization_step = int(state["updates"])
 
 
-def cosine_with_warmup(optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int):
-    """LR factor: linear from 0 to 1 over ``warmup_steps``, then half a cosine down to 0 at ``total_steps``."""
+def cosine_with_warmup(
+    optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int
+) -> torch.optim.lr_scheduler.LambdaLR:
+    """LR factor: linear from 0 to 1 over ``warmup_steps``, then half a cosine down to 0 at ``total_steps``
+    (diffusers' ``get_cosine_schedule_with_warmup``)."""
+    from diffusers.optimization import get_cosine_schedule_with_warmup
 
-    def factor(step: int) -> float:
-        if step < warmup_steps:
-            return step / max(1, warmup_steps)
-        progress = (step - warmup_steps) / max(1, total_steps - warmup_steps)
-        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
-
-    return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+    return get_cosine_schedule_with_warmup(optimizer, warmup_steps, total_steps)
 
 
 @dataclass
@@ -222,7 +234,7 @@ def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
     if config.init_from:
         policy = _initial_policy(config, layout)
     else:
-        policy = DiffusionPolicy.build(layout, config.unet, config.num_train_timesteps)
+        policy = DiffusionPolicy.build(layout, config.network_config, config.num_train_timesteps)
         policy.normalizer.fit(*train_set.real_frames(), train_set.actions)
     ema = EMA(policy.network, config.ema_power, config.ema_max_decay)
     optimizer = torch.optim.AdamW(
@@ -247,10 +259,13 @@ def _initial_policy(config: PretrainConfig, layout: ObservationLayout) -> Diffus
         f"init_from {config.init_from}",
         "the data gives",
     )
-    for name, want in config.unet.to_dict().items():
+    kind = payload["network"].get("kind", "unet")
+    if kind != config.model:
+        raise ValueError(f"init_from {config.init_from} has a {kind} network, not the --model {config.model}")
+    for name, want in config.network_config.to_dict().items():
         if payload["network"].get(name) != want:
             raise ValueError(
-                f"init_from {config.init_from} has unet {name}={payload['network'].get(name)!r}, not {want!r}"
+                f"init_from {config.init_from} has {kind} {name}={payload['network'].get(name)!r}, not {want!r}"
             )
     if payload["scheduler"].get("num_train_timesteps") != config.num_train_timesteps:
         raise ValueError(
@@ -326,6 +341,7 @@ def _metadata(run: _Run, config: PretrainConfig) -> dict[str, Any]:
         "ema_updates": run.ema.updates,
         "train_loss": run.history[-1][1] if run.history else float("nan"),
         "val_loss": run.last_val_loss,
+        "action_steps": config.action_steps or config.action_horizon,
     }
 
 

@@ -18,7 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from dmloco_algos.experts.config import ExpertConfig
 
     train = subparsers.add_parser("train-expert", help="train a gait expert with PPO (checkpointed, resumable)")
-    train.add_argument("--gait", required=True, choices=GAITS)
+    train.add_argument("--gait", required=True, choices=GAITS, help="the gait to train")
     train.add_argument("--run-dir", type=Path, help="where checkpoints and logs go (default runs/experts/GAIT)")
     train.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.set_defaults(run=run_train_expert)
 
     ship = subparsers.add_parser("ship-expert", help="copy a trained run into the package with its manifest entry")
-    ship.add_argument("--gait", required=True, choices=GAITS)
+    ship.add_argument("--gait", required=True, choices=GAITS, help="the gait whose run to ship")
     ship.add_argument("--run-dir", type=Path, help="the run to ship (default runs/experts/GAIT)")
     ship.add_argument("--evaluation", type=Path, help="evaluation JSON to record in the manifest")
     ship.set_defaults(run=run_ship_expert)
@@ -54,10 +54,18 @@ def _parse_scales(items: list[str]) -> dict[str, float]:
     scales = {}
     for item in items:
         name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--reward-scale {item!r} must look like TERM=SCALE")
-        scales[name.strip()] = float(value)
+        scale = _number(value)
+        if not sep or not name.strip() or scale is None:
+            raise ValueError(f"--reward-scale {item!r} must look like TERM=SCALE, e.g. contact_schedule_force=-1.0")
+        scales[name.strip()] = scale
     return scales
+
+
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
 
 
 def run_ship_expert(args: argparse.Namespace) -> int:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from dmloco_gym.gaits import gait_index
 
@@ -50,5 +52,29 @@ class ExpertConfig:
 
     def __post_init__(self) -> None:
         gait_index(self.gait)
-        if self.timesteps < 1:
-            raise ValueError(f"timesteps={self.timesteps} must be positive")
+        for name in ("timesteps", "num_envs", "n_steps", "n_epochs", "checkpoint_every"):
+            _check_int(name, getattr(self, name), low=1)
+        _check_int("batch_size", self.batch_size, low=2)  # SB3's PPO normalizes advantages per minibatch
+        _check_int("seed", self.seed, low=0)
+        _check_range("learning_rate", self.learning_rate, 0.0, math.inf, low_open=True)
+        _check_range("gamma", self.gamma, 0.0, 1.0, low_open=True)
+        _check_range("gae_lambda", self.gae_lambda, 0.0, 1.0)
+        _check_range("clip_range", self.clip_range, 0.0, math.inf, low_open=True)
+        _check_range("ent_coef", self.ent_coef, 0.0, math.inf)
+        _check_range("residual_scale", self.residual_scale, 0.0, 1.0, low_open=True)
+        _check_range("log_std_init", self.log_std_init, -math.inf, math.inf)
+        if not self.net_arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.net_arch):
+            raise ValueError(f"net_arch={self.net_arch!r} must be a non-empty list of layer sizes >= 1")
+
+
+def _check_int(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name}={value!r} must be an integer >= {low}")
+
+
+def _check_range(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
+    """Refuse a ``value`` that is not a finite number in [low, high] ((low, high] with ``low_open``)."""
+    number = float(value)
+    if not math.isfinite(number) or number > high or number < low or (low_open and number == low):
+        bounds = f"{'(' if low_open else '['}{low}, {high}]".replace("inf]", "inf)")
+        raise ValueError(f"{name}={value!r} must be a finite number in {bounds}")

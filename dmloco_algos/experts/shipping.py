@@ -1,8 +1,9 @@
-"""Shipping gait experts into the package (``dmloco ship-expert``) and resuming from a shipped one."""
+"""Shipping gait experts into the package (``dmloco ship-expert``), and the shipped expert a ``--resume`` starts from."""
 
 from __future__ import annotations
 
 import json
+import pickle
 import shutil
 from dataclasses import fields
 from pathlib import Path
@@ -13,7 +14,7 @@ from dmloco_algos.common.config_cli import config_flags
 from dmloco_algos.common.manifest import artifact_entry, record_artifact, verify_artifact
 from dmloco_algos.experts.checkpoint import EXPERT_KIND, identify_expert_file
 from dmloco_algos.experts.config import ExpertConfig
-from dmloco_gym.io import atomic_write, atomic_write_json
+from dmloco_gym.io import atomic_write
 
 ASSETS: Path = ASSETS_DIR / "experts"
 """Where the shipped experts live (their entries are in the artifact manifest)."""
@@ -39,21 +40,23 @@ def train_command(config: dict[str, Any]) -> str:
 
 
 def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = None) -> Path:
-    """Copy a run's checkpoint into the package assets and record it in the artifact manifest.
+    """Copy a run's committed model into the package assets and record it in the artifact manifest.
 
     :param gait: the gait the run trained (its checkpoint must say so).
-    :param run_dir: a ``dmloco train-expert`` run directory (``checkpoint.zip``, ``state.json``,
-        ``vecnormalize.json``).
+    :param run_dir: a ``dmloco train-expert`` run directory (``state.json`` and the checkpoint it
+        names; a run of the older layout: ``checkpoint.zip`` and ``vecnormalize.json``).
     :param evaluation: the evaluation to record; None keeps the entry's previous one.
     """
     run_dir = Path(run_dir)
     state = json.loads((run_dir / "state.json").read_text())
-    identity = identify_expert_file(run_dir / "checkpoint.zip")
+    model, reward_stats = _shippable(run_dir, state)
+    identity = identify_expert_file(model)
     if identity.gait != gait:
-        raise ValueError(f"{run_dir / 'checkpoint.zip'} is a {identity.gait} expert ({identity.source}), not {gait}")
+        raise ValueError(f"{model} is a {identity.gait} expert ({identity.source}), not {gait}")
     target = expert_path(gait)
-    atomic_write(target, lambda tmp: shutil.copyfile(run_dir / "checkpoint.zip", tmp))
+    atomic_write(target, lambda tmp: shutil.copyfile(model, tmp))
     previous = artifact_entry(artifact_name(gait)) or {}
+    extra = {"started_from": state["started_from"]} if "started_from" in state else {}
     record_artifact(
         artifact_name(gait),
         target,
@@ -65,27 +68,39 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
         gait=gait,
         residual_scale=state["config"]["residual_scale"],
         config=state["config"],
-        reward_stats=json.loads((run_dir / "vecnormalize.json").read_text()),
+        reward_stats=reward_stats,
         evaluation=evaluation or previous.get("evaluation"),
+        **extra,
     )
     return target
 
 
-def restore_shipped(gait: str, run_dir: Path) -> bool:
-    """Lay out a run directory from the shipped expert, so that ``--resume`` continues its training
-    on a machine that lacks the original run (returns False when nothing is shipped)."""
+def _shippable(run_dir: Path, state: dict[str, Any]) -> tuple[Path, dict[str, float]]:
+    """The model file of a run's committed checkpoint and its reward statistics (mean, var, count)."""
+    if "checkpoint" not in state:  # the layout before exact resume
+        return run_dir / "checkpoint.zip", json.loads((run_dir / "vecnormalize.json").read_text())
+    checkpoint = run_dir / state["checkpoint"]
+    return checkpoint / "model.zip", reward_stats(checkpoint / "vecnormalize.pkl")
+
+
+def reward_stats(path: str | Path) -> dict[str, float]:
+    """Mean, variance and count of the return statistics in a ``VecNormalize.save`` file (as the
+    manifest records them).
+
+    ``VecNormalize.load`` is ``pickle.load`` plus attaching an env; reading the statistics needs no env.
+    """
+    with open(path, "rb") as handle:
+        stats = pickle.load(handle).ret_rms
+    return {"mean": float(stats.mean), "var": float(stats.var), "count": float(stats.count)}
+
+
+def shipped_start(gait: str) -> tuple[Path, dict[str, Any]] | None:
+    """The shipped expert of ``gait`` (checked against its manifest sha256) and its manifest entry,
+    from which ``--resume`` continues on a machine that lacks the original run; None when nothing
+    is shipped."""
     entry = artifact_entry(artifact_name(gait))
     source = expert_path(gait)
     if not entry or not source.exists():
-        return False
+        return None
     verify_artifact(artifact_name(gait), source)
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "checkpoint.zip").write_bytes(source.read_bytes())
-    atomic_write_json(run_dir / "vecnormalize.json", entry["reward_stats"])
-    atomic_write_json(
-        run_dir / "state.json",
-        {"config": entry["config"], "timesteps": entry["steps"], "wall_time_s": entry["wall_time_s"]},
-    )
-    print(f"resuming {gait} from the shipped expert ({entry['steps']} steps)")
-    return True
+    return source, entry

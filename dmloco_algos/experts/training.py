@@ -1,25 +1,45 @@
-"""Training a gait expert with SB3 PPO (``dmloco train-expert``): checkpointed, resumable."""
+"""Training a gait expert with SB3 PPO (``dmloco train-expert``): checkpointed at rollout boundaries, resumed exactly."""
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import asdict
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.callbacks import BaseCallback
 
-from dmloco_algos.experts.checkpoint import save_expert_checkpoint
 from dmloco_algos.experts.config import ExpertConfig
 from dmloco_algos.experts.residual import ResidualActionWrapper
-from dmloco_algos.experts.shipping import restore_shipped
-from dmloco_gym.io import atomic_write_json
+from dmloco_algos.experts.resume import (
+    LATEST_MODEL,
+    MODEL,
+    VECNORMALIZE,
+    check_resumable,
+    checkpoint_dir,
+    load_resume_state,
+    read_state,
+    restore_env,
+    restore_rng,
+    save_run_checkpoint,
+)
+from dmloco_algos.experts.shipping import artifact_name, shipped_start
 from dmloco_gym.registration import env_id
 
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
 
-def make_training_env(config: ExpertConfig):
-    """The SB3 VecEnv an expert trains in: gait reward, randomization, residual actions."""
+
+def make_training_env(config: ExpertConfig, normalization: str | Path | None = None) -> VecNormalize:
+    """The SB3 VecEnv an expert trains in: gait reward, randomization, residual actions, normalized rewards.
+
+    :param normalization: a ``VecNormalize.save`` file whose statistics and settings to continue
+        from (a resumed run); None: fresh statistics with ``config.gamma``.
+    """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from dmloco_algos.common.sb3 import SB3VecEnv
@@ -35,102 +55,170 @@ def make_training_env(config: ExpertConfig):
     )
     env.reset(seed=config.seed)
     vec = VecMonitor(SB3VecEnv(ResidualActionWrapper(env, config.residual_scale)))
+    if normalization is not None:
+        return VecNormalize.load(str(normalization), vec)
     return VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=config.gamma)
 
 
 def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> Path:
-    """Train (or, with ``resume``, continue) one expert; returns the final model path.
+    """Train (or, with ``resume``, continue) one expert; returns the path of the latest model.
 
-    Writes ``run_dir/checkpoint.zip`` every ``checkpoint_every`` steps (atomically, with the
-    optimizer state, the step count and its ``dmloco.json`` marker), ``run_dir/state.json``
-    (config, steps, wall time) and TensorBoard logs under ``run_dir/tb``. ``resume`` reloads the
-    checkpoint and continues to ``config.timesteps`` with the same TensorBoard run.
+    Checkpoints (:mod:`dmloco_algos.experts.resume`: model, reward statistics, env and generator
+    states, committed by ``state.json``) are written at rollout boundaries, the first after at
+    least ``checkpoint_every`` steps, then every further ``checkpoint_every``, and at the end.
+    TensorBoard logs go under ``run_dir/tb``.
+
+    ``resume`` continues the committed checkpoint to ``config.timesteps``, bit for bit as the
+    uninterrupted run would have; only ``timesteps`` and ``checkpoint_every`` may differ from the
+    run's config (any other change is refused). A run directory without a checkpoint continues
+    from the shipped expert of the gait (its weights and reward statistics; the envs start afresh,
+    so that continuation is not the exact one).
     """
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(1)
     run_dir = Path(run_dir)
-    checkpoint, state_path = run_dir / "checkpoint.zip", run_dir / "state.json"
-    env = make_training_env(config)
-    wall_before = 0.0
-    if resume:
-        if not checkpoint.exists() and not restore_shipped(config.gait, run_dir):
-            raise FileNotFoundError(f"--resume: no checkpoint at {checkpoint}; start without --resume")
-        saved = json.loads(state_path.read_text())
-        if saved["config"]["gait"] != config.gait:
-            raise ValueError(f"checkpoint {checkpoint} is for gait {saved['config']['gait']!r}, not {config.gait!r}")
-        wall_before = saved["wall_time_s"]
-        model = PPO.load(checkpoint, env=env, device="cpu")
-        if (run_dir / "vecnormalize.json").exists():
-            _load_reward_stats(env, run_dir / "vecnormalize.json")
+    if not resume:
+        start = _fresh(config, run_dir)
+    elif (run_dir / "state.json").exists():
+        start = _resumed(config, run_dir)
     else:
-        model = PPO(
-            "MultiInputPolicy",
-            env,
-            n_steps=config.n_steps,
-            batch_size=config.batch_size,
-            n_epochs=config.n_epochs,
-            learning_rate=config.learning_rate,
-            gamma=config.gamma,
-            gae_lambda=config.gae_lambda,
-            clip_range=config.clip_range,
-            ent_coef=config.ent_coef,
-            seed=config.seed,
-            device="cpu",
-            tensorboard_log=str(run_dir / "tb"),
-            verbose=0,
-            policy_kwargs=dict(
-                net_arch=dict(pi=config.net_arch, vf=config.net_arch),
-                activation_fn=torch.nn.ELU,
-                log_std_init=config.log_std_init,
-            ),
-        )
+        start = _from_shipped(config, run_dir)
+    model, env = start.model, start.env
+    remaining = config.timesteps - model.num_timesteps
+    if remaining <= 0 and (run_dir / "state.json").exists():
+        print(f"{run_dir} is at {model.num_timesteps} steps, --timesteps {config.timesteps}: nothing to train")
+        env.close()
+        return run_dir / LATEST_MODEL
     started = time.time()
 
-    def save_state() -> None:
-        save_expert_checkpoint(model, checkpoint, config)
-        _save_reward_stats(env, run_dir / "vecnormalize.json")
-        atomic_write_json(
-            state_path,
-            {
-                "config": asdict(config),
-                "timesteps": int(model.num_timesteps),
-                "wall_time_s": wall_before + time.time() - started,
-            },
-        )
+    def save() -> None:
+        wall_time_s = start.wall_time_s + time.time() - started
+        save_run_checkpoint(model, env, config, run_dir, wall_time_s, start.started_from)
 
-    class Checkpoint(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self._last = model.num_timesteps
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps - self._last >= config.checkpoint_every:
-                self._last = self.num_timesteps
-                save_state()
-            return True
-
-    remaining = max(0, config.timesteps - model.num_timesteps)
-    if remaining:
+    if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=Checkpoint(),
+            callback=RolloutCheckpoints(save, config.checkpoint_every),
             reset_num_timesteps=not resume,
             tb_log_name=f"expert_{config.gait}",
             progress_bar=progress,
         )
-    save_state()
+    save()
     env.close()
-    return checkpoint
+    return run_dir / LATEST_MODEL
 
 
-def _save_reward_stats(env, path: Path) -> None:
-    stats = env.ret_rms
-    atomic_write_json(path, {"mean": float(stats.mean), "var": float(stats.var), "count": float(stats.count)})
+@dataclass
+class _Start:
+    """Where a run starts: the model, its env, the wall time already spent and, for a run continued
+    from a shipped expert, which one."""
+
+    model: PPO
+    env: VecNormalize
+    wall_time_s: float = 0.0
+    started_from: dict[str, Any] | None = None
 
 
-def _load_reward_stats(env, path: Path) -> None:
-    data = json.loads(path.read_text())
-    env.ret_rms.mean, env.ret_rms.var, env.ret_rms.count = data["mean"], data["var"], data["count"]
+def _fresh(config: ExpertConfig, run_dir: Path) -> _Start:
+    import torch
+    from stable_baselines3 import PPO
+
+    env = make_training_env(config)
+    model = PPO(
+        "MultiInputPolicy",
+        env,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        learning_rate=config.learning_rate,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        seed=config.seed,
+        device="cpu",
+        tensorboard_log=str(run_dir / "tb"),
+        verbose=0,
+        policy_kwargs=dict(
+            net_arch=dict(pi=config.net_arch, vf=config.net_arch),
+            activation_fn=torch.nn.ELU,
+            log_std_init=config.log_std_init,
+        ),
+    )
+    return _Start(model, env)
+
+
+def _resumed(config: ExpertConfig, run_dir: Path) -> _Start:
+    """The committed checkpoint of ``run_dir``, with the env, statistics and generators as they were."""
+    from stable_baselines3 import PPO
+
+    state = read_state(run_dir)
+    if state["config"]["gait"] != config.gait:
+        raise ValueError(f"checkpoint {run_dir} is for gait {state['config']['gait']!r}, not {config.gait!r}")
+    check_resumable(state["config"], config, str(run_dir))
+    path = checkpoint_dir(run_dir, state)
+    env = make_training_env(config, path / VECNORMALIZE)
+    # force_reset=False: continue from the saved last observation (SB3 would reset the envs);
+    # loading reseeds the generators, which are restored below
+    model = PPO.load(path / MODEL, env=env, device="cpu", force_reset=False)
+    model.tensorboard_log = str(run_dir / "tb")
+    saved = load_resume_state(path)
+    restore_env(env, saved["env"])
+    env.returns = saved["vecnormalize_returns"]
+    restore_rng(saved["rng"])
+    return _Start(model, env, float(state["wall_time_s"]), state.get("started_from"))
+
+
+def _from_shipped(config: ExpertConfig, run_dir: Path) -> _Start:
+    """The shipped expert of ``config.gait`` as the start of ``run_dir``: its weights, optimizer and
+    reward statistics, fresh envs (the package has no env or generator state)."""
+    from stable_baselines3 import PPO
+
+    start = shipped_start(config.gait)
+    if start is None:
+        raise FileNotFoundError(f"--resume: no checkpoint at {run_dir / 'state.json'}; start without --resume")
+    path, entry = start
+    check_resumable(entry["config"], config, f"the shipped expert {artifact_name(config.gait)!r}")
+    env = make_training_env(config)
+    _set_reward_stats(env, entry["reward_stats"])
+    model = PPO.load(path, env=env, device="cpu")  # force_reset: the saved observation is another machine's
+    model.tensorboard_log = str(run_dir / "tb")
+    print(f"resuming {config.gait} from the shipped expert ({entry['steps']} steps; fresh envs, not an exact resume)")
+    started_from = {
+        "artifact": artifact_name(config.gait),
+        "sha256": entry["sha256"],
+        "steps": entry["steps"],
+        "how": "its weights, optimizer and reward statistics; envs and generators started afresh",
+    }
+    return _Start(model, env, float(entry.get("wall_time_s") or 0.0), started_from)
+
+
+def _set_reward_stats(env: VecNormalize, stats: dict[str, float]) -> None:
+    """Reward statistics as the manifest of the shipped experts records them (mean, var, count)."""
+    env.ret_rms.mean, env.ret_rms.var, env.ret_rms.count = stats["mean"], stats["var"], stats["count"]
+
+
+class RolloutCheckpoints(BaseCallback):
+    """Calls ``save()`` at the start of a rollout (the previous one trained on, the next not begun)
+    once at least ``every`` env steps passed since the last save.
+
+    :param save: writes a checkpoint.
+    :param every: env steps between checkpoints (at least).
+    """
+
+    def __init__(self, save: Callable[[], None], every: int) -> None:
+        super().__init__()
+        self.save, self.every = save, every
+        self._last = 0
+
+    def _init_callback(self) -> None:
+        self._last = self.model.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        if self.model.num_timesteps - self._last >= self.every:
+            self._last = self.model.num_timesteps
+            self.save()
+
+    def _on_step(self) -> bool:
+        return True

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from dmloco_algos.common.arguments import check_live_outputs, check_output, positive_seconds, seed
 from dmloco_algos.common.config_cli import add_config_arguments, config_from_args
 from dmloco_algos.language.config import READOUTS, EncoderConfig, EncoderTrainConfig
 from dmloco_gym.language import CORPUS_DIR, CORPUS_SEED, CORPUS_SIZE
@@ -34,7 +35,7 @@ def _register_corpus(subparsers: argparse._SubParsersAction) -> None:
     corpus = subparsers.add_parser("corpus", help="write the instruction corpus (default: regenerate the shipped one)")
     corpus.add_argument("--out", type=Path, default=CORPUS_DIR, help="folder to write (default: the shipped corpus)")
     corpus.add_argument("--n", type=int, default=CORPUS_SIZE, help="instructions, split 8:1:1 (distractors: n // 4)")
-    corpus.add_argument("--seed", type=int, default=CORPUS_SEED)
+    corpus.add_argument("--seed", type=seed, default=CORPUS_SEED, help="seed of the generated instructions")
     corpus.set_defaults(run=run_corpus)
 
 
@@ -78,6 +79,7 @@ def run_train_language(args: argparse.Namespace) -> int:
 
     config = config_from_args(EncoderConfig, args)
     training = config_from_args(EncoderTrainConfig, args)
+    check_output(args.json, "--json")
     configure_cpu(args.threads)
     metrics = train_language_encoder(
         args.corpus_dir,
@@ -101,10 +103,24 @@ def _register_run(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--interactive", action="store_true", help="read new instructions from standard input while it runs"
     )
-    run.add_argument("--seconds", type=float, default=10.0, help="simulated time (interactive: until end of input)")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument(
+        "--seconds", type=positive_seconds, default=10.0, help="simulated time (interactive: until end of input)"
+    )
+    run.add_argument("--seed", type=seed, default=0, help="episode seed")
     run.add_argument("--video", type=Path, help="write an .mp4 or .gif of the run")
     run.add_argument("--gait-diagram", type=Path, help="write the foot-contact diagram as PNG")
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="50 Hz wall-clock control loop with deadline accounting, live latency percentiles (dmloco_algos.deploy)",
+    )
+    run.add_argument(
+        "--backend",
+        choices=("eager", "onnx", "inductor", "tensorrt"),
+        help="run the diffusion policy exported for this runtime (exported once into runs/deploy/)",
+    )
+    run.add_argument("--delay-aware", action="store_true", help="--realtime: apply each action at t + its latency")
+    run.add_argument("--realtime-json", type=Path, help="--realtime: write the latency and miss statistics here")
     run.set_defaults(run=run_language)
 
 
@@ -120,26 +136,37 @@ def run_language(args: argparse.Namespace) -> int:
     from dmloco_gym.registration import env_id
     from dmloco_gym.wrappers import LanguageGoalWrapper
 
-    policy = load_policy(args.policy)
+    check_live_outputs(args.video, args.gait_diagram)
+    if args.backend is not None:
+        from dmloco_algos.deploy.runtime import policy_for_backend
+
+        policy = policy_for_backend(args.policy, args.backend)
+    else:
+        policy = load_policy(args.policy)
     encoder = getattr(policy, "encoder", None) or LanguageGoalEncoder.pretrained()
     seconds = 3600.0 if args.interactive else args.seconds
-    env = LanguageGoalWrapper(make_live_env(env_id("multigait"), policy, seconds, render=bool(args.video)), encoder)
+    from dmloco_algos.language.interactive import InteractiveGoals, feed_lines
+
+    goals = InteractiveGoals(encoder) if args.interactive else None  # keeps the goal for relative commands
+    live_env = make_live_env(env_id("multigait"), policy, seconds, render=bool(args.video))
+    env = LanguageGoalWrapper(live_env, goals or encoder)
+    if args.realtime:
+        return _run_realtime(args, policy, env)
     instructions: queue.Queue[str | None] = queue.Queue()
     if args.interactive:
-
-        def read_stdin() -> None:
-            for line in sys.stdin:
-                if line.strip():
-                    instructions.put(line.strip())
-            instructions.put(None)
-
-        threading.Thread(target=read_stdin, daemon=True).start()
-        print("type an instruction and press Enter (end of input stops the robot)")
+        threading.Thread(target=feed_lines, args=(sys.stdin, instructions), daemon=True).start()
+        print("type an instruction or a relative command (faster, slower, turn more, stop...) and press Enter")
+        print("end of input stops the robot")
 
     def describe() -> dict[str, str]:
         decoded = env.decoded
-        status = "understood" if decoded.recognized else f"not understood ({decoded.reason}): stopping"
-        return {"instruction": env.instruction, "decoded": f"{decoded.gait}, {status}"}
+        flags = f" [{', '.join(decoded.flags)}]" if getattr(decoded, "flags", ()) else ""
+        if decoded.recognized:
+            status = "understood" + (f" ({decoded.reason})" if decoded.reason != "recognized" else "")
+        else:
+            status = f"not understood ({decoded.reason}): stopping"
+        rows = {"instruction": env.instruction, "decoded": f"{decoded.gait}, {status}{flags}"}
+        return rows | (goals.rows() if goals is not None else {})
 
     def before_step(_env) -> dict[str, str] | None:
         try:
@@ -170,4 +197,20 @@ def run_language(args: argparse.Namespace) -> int:
         env.close()
     for line in save_outputs(record, args.video, args.gait_diagram, f"language run, {args.policy}"):
         print(line)
+    return 0
+
+
+def _run_realtime(args: argparse.Namespace, policy, env) -> int:
+    """``dmloco run --realtime``: the 50 Hz controller of :mod:`dmloco_algos.deploy.realtime` on the instruction."""
+    from dmloco_algos.deploy.realtime import run_realtime
+    from dmloco_gym.io import atomic_write_json
+
+    options = {"instruction": args.instruction}
+    stats, robot = run_realtime(policy, env, args.seconds, args.seed, options, delay_aware=args.delay_aware)
+    env.close()
+    summary = {**stats.summary(), "falls": robot.falls, "sim_seconds": robot.sim_time, "policy": args.policy}
+    summary.update(backend=args.backend or "eager", delay_aware=args.delay_aware, instruction=args.instruction)
+    print(f"real-time run: {stats.line()}, falls {robot.falls}, {robot.sim_time:.1f} s simulated")
+    if args.realtime_json:
+        print(f"wrote {atomic_write_json(args.realtime_json, summary)}")
     return 0

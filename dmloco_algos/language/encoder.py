@@ -17,6 +17,21 @@ A not recognized instruction yields :data:`STOP_GOAL`: zero velocity in
 :data:`~dmloco_gym.language.DEFAULT_GAIT` (trot), ``recognized=False`` and the reason, never a
 guessed gait. A recognized one yields its velocities clipped to the command ranges and the
 one-hot of the most probable gait.
+
+Rules around the network (:func:`~dmloco_gym.language.reading.read_instruction`)
+--------------------------------------------------------------------------------
+Before the network, the text is normalized (Unicode, emoji, typos, negation, gait descriptions,
+units in m/s and rad/s) and checked: an unknown gait, a contradiction (two gaits, opposite
+directions on one axis) or a non-finite number is rejected with that reason and a flag in
+``LanguageGoal.flags``; a key=value command is read exactly, without the network.
+
+After the network, each moving axis takes its magnitude from what the text states: the number
+the axis attends to (attention >= 0.5 on one number slot of a matching unit), else the vague
+phrase's table value, else :data:`~dmloco_gym.language.UNSPECIFIED_SPEED` when the axis attends
+to words only. The network keeps deciding the gait, which axes move, their signs and which
+number belongs to which axis; an axis the text gives exactly one direction word for
+(``Reading.directions``) moves even when the network leaves it still. A magnitude beyond the command range is clamped to the range's edge,
+with ``clamped=True``, the ``"clamped"`` flag and the reason.
 """
 
 from __future__ import annotations
@@ -37,7 +52,8 @@ from dmloco_algos.language.features import MiniLMFeaturizer, TextFeatures
 from dmloco_algos.language.head import CLASSES, NO_LOCOMOTION, GoalHead
 from dmloco_gym.gaits import COMMAND_RANGES, make_goal
 from dmloco_gym.io import atomic_write
-from dmloco_gym.language import DEFAULT_GAIT
+from dmloco_gym.language import DEFAULT_GAIT, UNSPECIFIED_SPEED
+from dmloco_gym.language.reading import Reading, read_instruction
 
 FORMAT_VERSION: int = 4
 """Version of the checkpoint layout written by :meth:`LanguageGoalEncoder.save`."""
@@ -45,6 +61,14 @@ STOP_GOAL: np.ndarray = make_goal(0.0, 0.0, 0.0, DEFAULT_GAIT)
 """Goal returned for an instruction that is not recognized: stand, in the default gait."""
 PRETRAINED_PATH: Path = ASSETS_DIR / "language_encoder.pt"
 """The shipped encoder weights, see :meth:`LanguageGoalEncoder.pretrained`."""
+AXES: tuple[str, ...] = ("vx", "vy", "wz")
+AXIS_UNITS: dict[str, str] = {"vx": "m/s", "vy": "m/s", "wz": "rad/s"}
+_AXIS_KINDS: tuple[frozenset[str], ...] = (
+    frozenset({"linear", "bare", "vague"}), frozenset({"linear", "bare", "vague"}), frozenset({"angular", "bare", "vague"})
+)  # fmt: skip
+"""Units a number may have to give an axis its speed."""
+BARE_ATTENTION: float = 0.3
+"""Least attention for a number without a unit to give an axis its speed ("all four legs" is no speed)."""
 
 
 @dataclass(frozen=True)
@@ -55,8 +79,12 @@ class LanguageGoal:
     :param gait: gait of ``goal``.
     :param recognized: ``False`` when ``goal`` is :data:`STOP_GOAL` because the text was
         empty, too long, or had no (confident) locomotion meaning.
-    :param reason: why, in words.
+    :param reason: why, in words; for a recognized goal also what was clamped.
     :param confidence: probability of the winning class.
+    :param clamped: a stated speed was beyond the command range and clamped to its edge.
+    :param flags: :data:`~dmloco_gym.language.reading.FLAGS` codes: ``"clamped"``, or why the text was
+        rejected (``"contradiction"``, ``"non_finite"``, ``"unknown_gait"``, ``"unknown_unit"``, ``"negated_only"``).
+    :param read_as: the normalized text the encoder read (empty when rejected before reading).
     """
 
     goal: np.ndarray
@@ -64,6 +92,14 @@ class LanguageGoal:
     recognized: bool
     reason: str
     confidence: float = 0.0
+    clamped: bool = False
+    flags: tuple[str, ...] = ()
+    read_as: str = ""
+
+    @property
+    def flagged(self) -> bool:
+        """Whether the goal was clamped or the instruction rejected for a flagged reason."""
+        return bool(self.flags)
 
 
 class LanguageGoalEncoder:
@@ -101,20 +137,36 @@ class LanguageGoalEncoder:
         if isinstance(texts, str):
             raise TypeError("interpret_batch/encode take a list of strings, got one string")
         results: list[LanguageGoal | None] = [self._reject_early(text) for text in texts]
-        pending = [i for i, r in enumerate(results) if r is None]
-        if pending:
-            features = self.featurizer([texts[i] for i in pending])
-            logits, velocity = self.predict(features)
-            for row, i in enumerate(pending):
-                results[i] = self.decide(logits[row], velocity[row])
+        readings: dict[int, Reading] = {}
+        for i, result in enumerate(results):
+            if result is None:
+                reading = read_instruction(texts[i])
+                if reading.flag is not None:
+                    results[i] = _stop(reading.reason, flags=(reading.flag,), read_as=reading.text)
+                elif reading.structured is not None:
+                    results[i] = _structured_goal(reading)
+                else:
+                    readings[i] = reading
+        if readings:
+            features = self.featurizer([reading.text for reading in readings.values()])
+            logits, velocity, attention = self.predict_with_attention(features)
+            for row, (i, reading) in enumerate(readings.items()):
+                results[i] = self.decide(logits[row], velocity[row], reading, attention[row])
         return results  # type: ignore[return-value]
 
     @torch.no_grad()
     def predict(self, features: TextFeatures) -> tuple[np.ndarray, np.ndarray]:
         """Raw head outputs for precomputed features: logits (N, C), velocity (N, 3)."""
+        logits, velocity, _ = self.predict_with_attention(features)
+        return logits, velocity
+
+    @torch.no_grad()
+    def predict_with_attention(self, features: TextFeatures) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`predict` plus each axis' attention on each number slot, (N, K, 3)."""
         self.head.eval()
-        logits, velocity = self.head(**features.to_torch())
-        return logits.numpy(), velocity.numpy()
+        logits, moves, speed, attention = self.head.readout(**features.to_torch())
+        velocity = torch.where(moves > 0, speed, torch.zeros_like(speed))
+        return logits.numpy(), velocity.numpy(), attention.numpy()
 
     def _reject_early(self, text: str) -> LanguageGoal | None:
         if not isinstance(text, str):
@@ -125,8 +177,15 @@ class LanguageGoalEncoder:
             return _stop(f"instruction is {len(text)} characters, over the limit of {self.config.max_chars}")
         return None
 
-    def decide(self, logits: np.ndarray, velocity: np.ndarray) -> LanguageGoal:
-        """The :class:`LanguageGoal` for one row of :meth:`predict` output (the rule in the module docstring)."""
+    def decide(
+        self,
+        logits: np.ndarray,
+        velocity: np.ndarray,
+        reading: Reading | None = None,
+        attention: np.ndarray | None = None,
+    ) -> LanguageGoal:
+        """The :class:`LanguageGoal` for one row of :meth:`predict_with_attention` output (the rules in the
+        module docstring); without ``reading`` and ``attention`` the network's speeds are only clipped."""
         probabilities = np.exp(logits - logits.max())
         probabilities /= probabilities.sum()
         best = int(probabilities.argmax())
@@ -138,9 +197,14 @@ class LanguageGoalEncoder:
                 f"unsure which gait: {CLASSES[best]} has p={confidence:.2f} < {self.config.min_confidence}",
                 confidence,
             )
-        vx, vy, wz = (float(np.clip(float(v), low, high)) for v, (low, high) in zip(velocity, COMMAND_RANGES))
-        goal = make_goal(vx, vy, wz, CLASSES[best])
-        return LanguageGoal(goal, CLASSES[best], True, "recognized", confidence)
+        if reading is None or attention is None or self.config.readout == "sentence":
+            vx, vy, wz = (float(np.clip(float(v), low, high)) for v, (low, high) in zip(velocity, COMMAND_RANGES))
+            return LanguageGoal(make_goal(vx, vy, wz, CLASSES[best]), CLASSES[best], True, "recognized", confidence)
+        command, clamps = _stated_speeds(velocity, reading, attention)
+        reason = "recognized" + ("; clamped: " + "; ".join(clamps) if clamps else "")
+        flags = ("clamped",) if clamps else ()
+        goal = make_goal(*command, CLASSES[best])
+        return LanguageGoal(goal, CLASSES[best], True, reason, confidence, bool(clamps), flags, reading.text)
 
     # ---- persistence --------------------------------------------------------------------
 
@@ -185,5 +249,78 @@ class LanguageGoalEncoder:
         return cls.load(PRETRAINED_PATH)
 
 
-def _stop(reason: str, confidence: float = 0.0) -> LanguageGoal:
-    return LanguageGoal(STOP_GOAL.copy(), DEFAULT_GAIT, False, reason, confidence)
+def _stop(reason: str, confidence: float = 0.0, flags: tuple[str, ...] = (), read_as: str = "") -> LanguageGoal:
+    return LanguageGoal(STOP_GOAL.copy(), DEFAULT_GAIT, False, reason, confidence, flags=flags, read_as=read_as)
+
+
+def clamp_axis(axis: int, value: float) -> tuple[float, str | None]:
+    """``value`` clamped to the command range of ``axis`` (0 vx, 1 vy, 2 wz), and a note if it was."""
+    low, high = COMMAND_RANGES[axis]
+    clamped = float(np.clip(value, low, high))
+    if clamped == value:
+        return value, None
+    name = AXES[axis]
+    return clamped, f"{name} {value:g} {AXIS_UNITS[name]} is outside [{low:g}, {high:g}], clamped to {clamped:g}"
+
+
+def _assign_numbers(moving: list[int], reading: Reading, attention: np.ndarray) -> dict[int, int]:
+    """Which number slot gives each moving axis its speed: greedily by the network's attention, each slot
+    to one axis, only slots of a unit that fits the axis (:data:`_AXIS_KINDS`)."""
+    quantities = reading.quantities[: len(attention)]
+    pairs = sorted(
+        ((float(attention[slot, axis]), -slot, axis, slot) for axis in moving for slot, q in enumerate(quantities)
+         if q.kind in _AXIS_KINDS[axis] and (q.kind != "bare" or attention[slot, axis] >= BARE_ATTENTION)),
+        reverse=True,
+    )  # fmt: skip
+    assigned: dict[int, int] = {}
+    for _, _, axis, slot in pairs:
+        if axis not in assigned and slot not in assigned.values():
+            assigned[axis] = slot
+    return assigned
+
+
+def _stated_speeds(velocity: np.ndarray, reading: Reading, attention: np.ndarray) -> tuple[list[float], list[str]]:
+    """The command with each moving axis' stated magnitude (see the module docstring), clamped; the clamp notes.
+
+    An axis with no number of its own takes :data:`UNSPECIFIED_SPEED` when the text states no speed at
+    all, else the network's speed; only stated speeds beyond the range are flagged.
+    """
+    velocity = np.array(velocity, dtype=np.float64)
+    for axis, sign in reading.directions.items():  # an axis the text gives a direction never stays still
+        if velocity[AXES.index(axis)] == 0:
+            velocity[AXES.index(axis)] = sign * 1e-3
+    moving = [axis for axis in range(3) if velocity[axis] != 0]
+    assigned = _assign_numbers(moving, reading, attention)
+    speeds_stated = any(q.kind in ("linear", "angular", "bare", "vague") for q in reading.quantities)
+    command, clamps = [0.0, 0.0, 0.0], []
+    for axis in moving:
+        sign, high = float(np.sign(velocity[axis])), COMMAND_RANGES[axis][1]
+        if axis in assigned:
+            quantity = reading.quantities[assigned[axis]]
+            magnitude = abs(quantity.value)
+            if quantity.kind == "vague":  # the vague-speed table is clamped to the axis, without a flag
+                magnitude = min(magnitude, high)
+            command[axis], note = clamp_axis(axis, sign * magnitude)
+            clamps += [note] if note else []
+        else:
+            magnitude = abs(float(velocity[axis])) if speeds_stated else UNSPECIFIED_SPEED
+            command[axis] = sign * min(magnitude, high)
+    for slot, quantity in enumerate(reading.quantities):
+        limit = COMMAND_RANGES[2 if quantity.kind == "angular" else 0][1]
+        if slot not in assigned.values() and quantity.kind in ("linear", "angular") and abs(quantity.value) > limit:
+            unit = "rad/s" if quantity.kind == "angular" else "m/s"
+            clamps.append(f"{quantity.value:g} {unit} is beyond every axis' range and was not used")
+    return command, clamps
+
+
+def _structured_goal(reading: Reading) -> LanguageGoal:
+    """The goal of a key=value command, read exactly and clamped to the ranges."""
+    *velocity, gait = reading.structured
+    command, clamps = [], []
+    for axis, value in enumerate(velocity):
+        clamped, note = clamp_axis(axis, float(value))
+        command.append(clamped)
+        clamps += [note] if note else []
+    reason = "structured command" + ("; clamped: " + "; ".join(clamps) if clamps else "")
+    flags = ("clamped",) if clamps else ()
+    return LanguageGoal(make_goal(*command, gait), gait, True, reason, 1.0, bool(clamps), flags, reading.text)

@@ -114,10 +114,29 @@ class GoalHead(nn.Module):
         mask: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Class logits (B, C), per-axis log-odds that the axis moves (B, 3) and its speed if it does (B, 3)."""
+        logits, moves, speed, _ = self.readout(sentence, tokens, token_mask, token_slot, kinds, values, mask)
+        return logits, moves, speed
+
+    def readout(
+        self,
+        sentence: torch.Tensor,
+        tokens: torch.Tensor,
+        token_mask: torch.Tensor,
+        token_slot: torch.Tensor,
+        kinds: torch.Tensor,
+        values: torch.Tensor,
+        mask: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`outputs` plus the attention each axis pays to each number slot, (B, K, 3).
+
+        The attention is the softmax weight of a number among all candidates; it tells which stated
+        number an axis' speed was read from (zeros for the ``sentence`` readout).
+        """
         if self.config.readout == "sentence":
             out = self.sentence_mlp(sentence)
             classes = len(CLASSES)
-            return out[:, :classes], out[:, classes : classes + 3], out[:, classes + 3 :]
+            attention = out.new_zeros(len(sentence), kinds.shape[1], 3)
+            return out[:, :classes], out[:, classes : classes + 3], out[:, classes + 3 :], attention
         batch, slots = len(sentence), kinds.shape[1]
         real = token_mask.unsqueeze(-1)
         slot = token_slot.long() if self.config.use_numbers else torch.zeros_like(token_slot, dtype=torch.long)
@@ -139,8 +158,9 @@ class GoalHead(nn.Module):
         score = out[..., 0].masked_fill(~keep.unsqueeze(-1), -math.inf)
         proposal = out[..., 1] + out[..., 2] * value.unsqueeze(-1)  # value is 0 for a word piece
         moves = torch.logsumexp(score, dim=1) - self.null_score
-        speed = (score.softmax(dim=1) * proposal).sum(dim=1)
-        return logits, moves, speed
+        weights = score.softmax(dim=1)
+        speed = (weights * proposal).sum(dim=1)
+        return logits, moves, speed, weights[:, words.shape[1] :]
 
 
 def alignment_loss(

@@ -1,0 +1,370 @@
+"""The shipped language encoder on hand-written instructions by category, on flagged cases, and on the test split.
+
+    python examples/language_eval.py
+
+Reads ``datasets/instructions/handwritten.tsv`` (instructions written by hand, by category, not by
+the corpus generator) and ``datasets/instructions/flagged.tsv`` (out-of-range, contradictory,
+non-finite and unknown-gait instructions), runs the shipped encoder on them with the rules of
+``dmloco_gym.language.reading`` (v2) and without them (v1: raw text, the network's own speeds),
+and also scores the generated test split both ways. The rules were developed against those two
+files, so ``heldout.tsv`` and ``heldout_flagged.tsv`` (same formats, written afterwards by someone
+who had not seen the rules) are scored and reported separately. The reader was later fixed for the
+generic bugs the held-out set revealed, so its figures are reported next to the untuned ones
+measured before those fixes (:data:`HELDOUT_PRE_FIX`). It times one
+decode per instruction on one thread, v1 and v2 interleaved (median and p90). Writes
+``examples/results/language_eval.md`` and ``examples/results/language_eval.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from dmloco_algos.language import STOP_GOAL, LanguageGoal, LanguageGoalEncoder  # noqa: E402
+from dmloco_gym.language import load_corpus  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+HANDWRITTEN = ROOT / "datasets" / "instructions" / "handwritten.tsv"
+FLAGGED = ROOT / "datasets" / "instructions" / "flagged.tsv"
+HELDOUT = ROOT / "datasets" / "instructions" / "heldout.tsv"
+HELDOUT_FLAGGED = ROOT / "datasets" / "instructions" / "heldout_flagged.tsv"
+HELDOUT_LABEL = "held-out (written after the rules were frozen; the reader since fixed for bugs it revealed)"
+HELDOUT_PRE_FIX = {
+    "heldout": {
+        "v2": {"n": 251, "gait_accuracy": 243 / 251, "fully_right": 241 / 251, "mae_vx": 0.004195, "mae_vy": 0.003187,
+               "mae_wz": 0.001535},
+        "v1": {"n": 251, "gait_accuracy": 216 / 251, "fully_right": 125 / 251, "mae_vx": 0.067619, "mae_vy": 0.038390,
+               "mae_wz": 0.022465},
+    },
+    "heldout_flagged_v2": {"clamped": (18, 18), "contradiction": (17, 17), "non_finite": (11, 12),
+                           "unknown_gait": (8, 15)},
+}  # fmt: skip
+"""The held-out figures before the reader was fixed for the bugs they revealed (the untuned measurement):
+this script's first run on the held-out sets, shipped encoder, before the issue-15 fixes of
+``dmloco_gym.language.reading`` and ``units`` (unknown units, ``, no X``, correction phrasings, foot names in
+leg patterns, ``∞``, unknown-gait spellings). ``heldout_flagged_v2``: (with the expected flag, n) per flag."""
+OUT_MD = ROOT / "examples" / "results" / "language_eval.md"
+OUT_JSON = ROOT / "examples" / "results" / "language_eval.json"
+TOLERANCE = 0.05
+"""Fully right = gait right and every axis within this (m/s, rad/s) of the expected goal."""
+TIMING_REPEATS = 3
+
+
+@dataclass
+class HeldOut:
+    """The held-out sets and what v2 and v1 decoded for them (``results``, ``flagged``: by version)."""
+
+    cases: list
+    flagged_rows: list[list[str]]
+    results: dict[str, list] | None = None
+    flagged: dict[str, list] | None = None
+
+
+@dataclass(frozen=True)
+class Case:
+    """One hand-written instruction and the goal it means."""
+
+    category: str
+    text: str
+    gait: str
+    velocity: tuple[float, float, float]
+
+
+def read_tsv(path: Path) -> list[list[str]]:
+    """Rows of a tab-separated file, without ``#`` comment lines."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    return [line.split("\t") for line in lines if line.strip() and not line.startswith("#")]
+
+
+def load_cases(path: Path = HANDWRITTEN) -> list[Case]:
+    """A hand-written set: ``category, instruction, gait, vx, vy, wz`` rows."""
+    return [Case(c, t, g, (float(x), float(y), float(w))) for c, t, g, x, y, w in read_tsv(path)]
+
+
+def v1_results(encoder: LanguageGoalEncoder, texts: list[str]) -> list:
+    """Decisions without the rules: raw text, the network's speeds clipped (the shipped v1 behaviour)."""
+    logits, velocity = encoder.predict(encoder.featurizer(texts))
+    return [_v1_decide(encoder, lg, v) for lg, v in zip(logits, velocity)]
+
+
+def _v1_decide(encoder: LanguageGoalEncoder, logits: np.ndarray, velocity: np.ndarray) -> LanguageGoal:
+    """One v1 decision; a non-finite network output (v1 on "vx=inf") raises in ``make_goal``, scored as a miss."""
+    try:
+        return encoder.decide(logits, velocity)
+    except ValueError as error:
+        return LanguageGoal(STOP_GOAL.copy(), "trot", False, f"v1 raised ValueError: {error}")
+
+
+def score(results: list, gaits: list[str], velocity: np.ndarray) -> dict[str, float]:
+    """Gait accuracy, share fully right and MAE per axis."""
+    decoded = np.stack([r.goal[:3] for r in results])
+    gait_ok = np.array([r.recognized and r.gait == g for r, g in zip(results, gaits)])
+    error = np.abs(decoded - velocity)
+    right = gait_ok & np.all(error <= TOLERANCE + 1e-9, axis=1)
+    return {
+        "n": len(results),
+        "gait_accuracy": float(gait_ok.mean()),
+        "fully_right": float(right.mean()),
+        "mae_vx": float(error[:, 0].mean()),
+        "mae_vy": float(error[:, 1].mean()),
+        "mae_wz": float(error[:, 2].mean()),
+        "right": right.tolist(),
+    }
+
+
+def score_cases(encoder: LanguageGoalEncoder, cases: list[Case]) -> tuple[dict, dict[str, list]]:
+    """v2 and v1 scores of ``cases``, overall and per category, and the decoded results of each."""
+    texts, gaits = [c.text for c in cases], [c.gait for c in cases]
+    velocity = np.array([c.velocity for c in cases])
+    results = {"v2": encoder.interpret_batch(texts), "v1": v1_results(encoder, texts)}
+    categories = list(dict.fromkeys(c.category for c in cases))
+    report = {}
+    for version, decoded in results.items():
+        by_category = {}
+        for category in categories:
+            index = [i for i, c in enumerate(cases) if c.category == category]
+            by_category[category] = score([decoded[i] for i in index], [gaits[i] for i in index], velocity[index])
+        report[version] = {"all": score(decoded, gaits, velocity), "categories": by_category}
+    return report, results
+
+
+def score_flagged(results: list, rows: list[list[str]]) -> dict[str, dict[str, int]]:
+    """Per expected flag: how many cases, how many flagged at all, how many with that flag."""
+    report = {}
+    for kind in dict.fromkeys(flag for flag, _ in rows):
+        hits = [r for (flag, _), r in zip(rows, results) if flag == kind]
+        report[kind] = {
+            "n": len(hits),
+            "flagged": sum(r.flagged for r in hits),
+            "flag_matches": sum(kind in r.flags for r in hits),
+        }
+    return report
+
+
+def decode_times(encoder: LanguageGoalEncoder, texts: list[str]) -> dict[str, dict[str, float]]:
+    """Time of decoding one instruction, milliseconds, on one thread, for v2 (:meth:`interpret`) and v1 (the
+    network alone), interleaved per text so both see the same load: median and p90 of the wall time, and of
+    the calling thread's CPU time (``time.thread_time``; less sensitive to other jobs on the machine)."""
+    decoders = {"v2": encoder.interpret, "v1": lambda text: v1_results(encoder, [text])[0]}
+    for text in texts[:10]:
+        for decode in decoders.values():
+            decode(text)  # warm-up: pint's registry, MiniLM's first pass
+    wall: dict[str, list[float]] = {version: [] for version in decoders}
+    cpu: dict[str, list[float]] = {version: [] for version in decoders}
+    for _ in range(TIMING_REPEATS):
+        for text in texts:
+            for version, decode in decoders.items():
+                start, start_cpu = time.perf_counter(), time.thread_time()
+                decode(text)
+                wall[version].append(1000 * (time.perf_counter() - start))
+                cpu[version].append(1000 * (time.thread_time() - start_cpu))
+    return {
+        version: {
+            "n": len(wall[version]),
+            "median": statistics.median(wall[version]),
+            "p90": float(np.percentile(wall[version], 90)),
+            "cpu_median": statistics.median(cpu[version]),
+            "cpu_p90": float(np.percentile(cpu[version], 90)),
+        }
+        for version in decoders
+    }
+
+
+def _row(name: str, m: dict) -> str:
+    return (
+        f"| {name} | {m['n']} | {100 * m['gait_accuracy']:.1f} | {100 * m['fully_right']:.1f} | "
+        f"{m['mae_vx']:.3f} / {m['mae_vy']:.3f} / {m['mae_wz']:.3f} |"
+    )
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    encoder = LanguageGoalEncoder.pretrained()
+    cases = load_cases()
+    report: dict = {"test_split": {}}
+    report["handwritten"], results = score_cases(encoder, cases)
+    categories = list(dict.fromkeys(c.category for c in cases))
+    flagged_rows = read_tsv(FLAGGED)
+    flagged = encoder.interpret_batch([text for _, text in flagged_rows])
+    report["flagged"] = score_flagged(flagged, flagged_rows)
+
+    heldout = HeldOut(load_cases(HELDOUT), read_tsv(HELDOUT_FLAGGED))
+    report["heldout"], heldout.results = score_cases(encoder, heldout.cases)
+    heldout.flagged = {
+        "v2": encoder.interpret_batch([text for _, text in heldout.flagged_rows]),
+        "v1": v1_results(encoder, [text for _, text in heldout.flagged_rows]),
+    }
+    report["heldout_flagged"] = {
+        version: score_flagged(r, heldout.flagged_rows) for version, r in heldout.flagged.items()
+    }
+
+    test = load_corpus()["test"]
+    test_velocity = np.array([(i.vx, i.vy, i.wz) for i in test])
+    test_texts, test_gaits = [i.text for i in test], [i.gait for i in test]
+    for version, decoded in (("v2", encoder.interpret_batch(test_texts)), ("v1", v1_results(encoder, test_texts))):
+        report["test_split"][version] = score(decoded, test_gaits, test_velocity)
+    report["decode_time_ms"] = decode_times(encoder, [c.text for c in cases + heldout.cases])
+    report["decode_ms_one_thread"] = report["decode_time_ms"]["v2"]["median"]
+    report["heldout_pre_fix"] = HELDOUT_PRE_FIX
+    write_report(report, cases, results["v2"], categories, flagged_rows, flagged, heldout)
+
+
+def _failures(cases: list[Case], decoded: list, right: list[bool]) -> list[str]:
+    """Table rows for the instructions that are not fully right."""
+    rows = []
+    for case, result, ok in zip(cases, decoded, right):
+        if not ok:
+            shown = result.gait if result.recognized else f"not recognized ({result.reason})"
+            got = ", ".join(f"{v:.2f}" for v in result.goal[:3])
+            want = ", ".join(f"{v:g}" for v in case.velocity)
+            rows.append(f"| {case.category} | {case.text} | {case.gait}, ({want}) | {shown}, ({got}) |")
+    return rows
+
+
+def _missed_flags(rows: list[list[str]], results: list, title: str) -> list[str]:
+    """A section listing the flagged cases decoded without their expected flag (empty when none)."""
+    missed = [(f, t, r) for (f, t), r in zip(rows, results) if f not in r.flags]
+    if not missed:
+        return []
+    lines = ["", f"## {title}", "", "| expected | instruction | result |", "|---|---|---|"]
+    return lines + [f"| {f} | {t} | {r.gait}, {r.reason}, flags {list(r.flags)} |" for f, t, r in missed]
+
+
+def _flag_total(by_kind: dict[str, dict[str, int]]) -> dict[str, int]:
+    return {key: sum(m[key] for m in by_kind.values()) for key in ("n", "flagged", "flag_matches")}
+
+
+def _both_row(name: str, v2: dict, v1: dict) -> str:
+    """One row of the held-out table: v2's gait, fully right and MAE, then v1's."""
+
+    def cells(m: dict) -> str:
+        mae = f"{m['mae_vx']:.3f} / {m['mae_vy']:.3f} / {m['mae_wz']:.3f}"
+        return f"{100 * m['gait_accuracy']:.1f} | {100 * m['fully_right']:.1f} | {mae}"
+
+    return f"| {name} | {v2['n']} | {cells(v2)} | {cells(v1)} |"
+
+
+def heldout_lines(report: dict, heldout: HeldOut) -> list[str]:
+    """The held-out sections: per-category table (v2 and v1), flagged table (v2 and v1), what v2 gets wrong."""
+    scores, categories = report["heldout"], list(report["heldout"]["v2"]["categories"])
+    lines = [
+        f"## Hand-written set, {HELDOUT_LABEL}",
+        "",
+        f"`datasets/instructions/heldout.tsv`, {len(heldout.cases)} instructions, same format and conventions as "
+        "`handwritten.tsv`; written after the rules of `dmloco_gym.language.reading` were frozen, by someone who "
+        "had not read them or the first set. **The figures below are after fixing the bugs this held-out set "
+        "revealed** (unknown units read as m/s, `, no X` negation, correction phrasings, foot names inside leg "
+        "patterns, `∞`, unknown-gait spellings and gait-like verbs), so the set is no longer fully untuned. The "
+        "untuned figure is the one measured before those fixes, in the last row (and "
+        "`HELDOUT_PRE_FIX` in `examples/language_eval.py`).",
+        "",
+        "| category | n | v2 gait % | v2 fully right % | v2 MAE vx / vy / wz | v1 gait % | v1 fully right % "
+        "| v1 MAE vx / vy / wz |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [_both_row(c, scores["v2"]["categories"][c], scores["v1"]["categories"][c]) for c in categories]
+    pre_fix = HELDOUT_PRE_FIX["heldout"]
+    lines += [_both_row("**all, after the fixes**", scores["v2"]["all"], scores["v1"]["all"])]
+    lines += [_both_row("all, before the fixes (untuned)", pre_fix["v2"], pre_fix["v1"]), ""]
+    flags = report["heldout_flagged"]
+    lines += [
+        f"## Flagged cases, {HELDOUT_LABEL}",
+        "",
+        f"`datasets/instructions/heldout_flagged.tsv`, {len(heldout.flagged_rows)} cases. v1 has no rules and so "
+        "never flags.",
+        "",
+        "| expected flag | n | v2 flagged | v2 with that flag | v1 flagged | v1 with that flag |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind, m in (*flags["v2"].items(), ("**all**", _flag_total(flags["v2"]))):
+        m1 = flags["v1"][kind] if kind in flags["v1"] else _flag_total(flags["v1"])
+        lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} | {m1['flagged']} | "
+                     f"{m1['flag_matches']} |")  # fmt: skip
+    before = HELDOUT_PRE_FIX["heldout_flagged_v2"]
+    hits, total = sum(h for h, _ in before.values()), sum(n for _, n in before.values())
+    lines += ["", f"Before the fixes (untuned), v2 flagged {hits}/{total} with the expected flag: "
+              + ", ".join(f"{kind} {h}/{n}" for kind, (h, n) in before.items()) + "."]  # fmt: skip
+    lines += ["", "## Held-out instructions v2 gets wrong", "", "| category | instruction | expected | decoded |"]
+    lines += ["|---|---|---|---|", *_failures(heldout.cases, heldout.results["v2"], scores["v2"]["all"]["right"])]
+    lines += _missed_flags(
+        heldout.flagged_rows, heldout.flagged["v2"], "Held-out flagged cases without their flag (v2)"
+    )
+    return lines + [""]
+
+
+def write_report(
+    report: dict, cases: list[Case], decoded: list, categories: list[str], flagged_rows, flagged, heldout: HeldOut
+) -> None:
+    """The Markdown tables and the JSON."""
+    hand = report["handwritten"]
+    lines = [
+        "# Language encoder v2: hand-written and held-out instructions, flagged cases, test split",
+        "",
+        "Generated by `python examples/language_eval.py` with the shipped encoder "
+        "(`dmloco_algos/assets/language_encoder.pt`). v2 = the rules of `dmloco_gym.language.reading` around "
+        "the network (what `LanguageGoalEncoder.interpret` does); v1 = the network alone on the raw text, "
+        f"its speeds clipped. Fully right = gait right and every axis within {TOLERANCE} of the expected goal.",
+        "",
+        f"## Hand-written set (`datasets/instructions/handwritten.tsv`, {len(cases)} instructions)",
+        "",
+        "The rules were developed while looking at this set's failures, so its v2 figures are tuned on it; "
+        "the held-out sections below are the later check (untuned before the fixes it led to; see there).",
+        "",
+        "| category | n | gait % | fully right % | MAE vx / vy / wz |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [_row(c, hand["v2"]["categories"][c]) for c in categories]
+    lines += [_row("**all, v2**", hand["v2"]["all"]), _row("all, v1 (network alone)", hand["v1"]["all"]), ""]
+    lines += ["v1 per category (fully right %): " + ", ".join(
+        f"{c} {100 * hand['v1']['categories'][c]['fully_right']:.0f}" for c in categories) + ".", ""]  # fmt: skip
+    lines += [
+        "## Flagged cases (`datasets/instructions/flagged.tsv`)",
+        "",
+        "| expected flag | n | flagged | with that flag |",
+    ]
+    lines += ["|---|---|---|---|"]
+    for kind, m in (*report["flagged"].items(), ("**all**", _flag_total(report["flagged"]))):
+        lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} |")
+    lines.append("")
+    lines += heldout_lines(report, heldout)
+    split, timing = report["test_split"], report["decode_time_ms"]
+    lines += ["## Generated test split (`dmloco_gym/language/data/test.jsonl`)", "",
+              "| decoding | n | gait % | fully right % | MAE vx / vy / wz |", "|---|---|---|---|---|",
+              _row("v2", split["v2"]), _row("v1", split["v1"]), "",
+              "## Decode time", "",
+              f"One instruction per call on one thread (`torch.set_num_threads(1)`), over the hand-written and "
+              f"held-out sets, {TIMING_REPEATS} passes, v1 and v2 interleaved per instruction so both see the same "
+              f"machine load ({os.cpu_count()} CPUs here).", "",
+              "| decoding | calls | wall median ms | wall p90 ms | CPU median ms | CPU p90 ms |",
+              "|---|---|---|---|---|---|",
+              *(f"| {v} | {t['n']} | {t['median']:.1f} | {t['p90']:.1f} | {t['cpu_median']:.1f} | "
+                f"{t['cpu_p90']:.1f} |" for v, t in timing.items()), "",
+              f"Load average when it ended: {', '.join(f'{x:.1f}' for x in os.getloadavg())} (1, 5, 15 min).",
+              ""]  # fmt: skip
+    lines += ["## Hand-written instructions v2 gets wrong", "", "| category | instruction | expected | decoded |"]
+    lines += ["|---|---|---|---|", *_failures(cases, decoded, hand["v2"]["all"]["right"])]
+    lines += _missed_flags(flagged_rows, flagged, "Flagged cases without their flag")
+    OUT_MD.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    for scores in (hand, report["heldout"]):
+        for version in scores.values():
+            for block in (version["all"], *version["categories"].values()):
+                block.pop("right", None)
+    for block in report["test_split"].values():
+        block.pop("right", None)
+    OUT_JSON.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    print(f"wrote {OUT_MD} and {OUT_JSON}")
+
+
+if __name__ == "__main__":
+    main()
