@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from dmloco_algos.common.config_cli import add_config_arguments, config_flags, config_from_args
+from dmloco_algos.diffusion.cli import run_command_line
 
 DEFAULT_RUN_DIR = Path("runs/bet")
 
@@ -60,8 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def train_command(config, run_dir: Path, ship: Path | None = None) -> str:
     """The ``dmloco pretrain-bet`` command line that runs ``config`` (recorded with a shipped policy)."""
-    flags = config_flags(config, only=TRAIN_FIELDS, flags=FLAGS)
-    return " ".join(["dmloco pretrain-bet", *flags, f"--run-dir {run_dir}", *([f"--ship {ship}"] if ship else [])])
+    return run_command_line("pretrain-bet", config_flags(config, only=TRAIN_FIELDS, flags=FLAGS), run_dir, ship)
 
 
 def run_train_bet(args: argparse.Namespace) -> int:

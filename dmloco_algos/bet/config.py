@@ -12,7 +12,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from dmloco_algos.diffusion.config import PRETRAINED_DATASET
+from dmloco_algos.diffusion.config import PRETRAINED_DATASET, split_dataset_ids
+from dmloco_algos.diffusion.config import RESUMABLE_CHANGES as RESUMABLE_CHANGES  # the same for BeT runs
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,7 @@ class BetTrainConfig:
     @property
     def dataset_ids(self) -> list[str]:
         """The Minari ids named by :attr:`dataset`."""
-        return [name.strip() for name in self.dataset.split(",") if name.strip()]
+        return split_dataset_ids(self.dataset)
 
     def to_dict(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
@@ -141,7 +142,3 @@ class BetTrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> BetTrainConfig:
         known = {f.name for f in fields(cls) if f.init}
         return cls(**{key: value for key, value in data.items() if key in known})
-
-
-RESUMABLE_CHANGES: frozenset[str] = frozenset({"checkpoint_every", "log_every", "val_every", "num_threads"})
-"""Config fields a resumed run may change (they do not alter the optimisation)."""

@@ -33,16 +33,15 @@ from typing import Any
 
 import torch
 from gymnasium import spaces
-from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.utils import get_device
 
 from dmloco_algos.bet.binning import ActionBins
 from dmloco_algos.bet.config import BetConfig
 from dmloco_algos.bet.loss import BetLoss, bet_loss
 from dmloco_algos.bet.network import BetGPT
 from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
-from dmloco_algos.diffusion.checkpoint import ObservationLayout, atomic_torch_save, check_layout, layout_of_spaces
+from dmloco_algos.diffusion.checkpoint import ObservationLayout, check_layout, layout_of_spaces
 from dmloco_algos.diffusion.normalizer import PolicyNormalizer
+from dmloco_algos.diffusion.policy import CheckpointedPolicy, cpu_state_copy, load_stored_weights, stored_weights
 
 __all__ = ["FORMAT_VERSION", "POLICY_KIND", "RUN_KIND", "BetPolicy", "load_bet", "read_bet_payload"]
 
@@ -52,7 +51,7 @@ POLICY_KIND: str = "dmloco-bet-policy"
 RUN_KIND: str = "dmloco-bet-run"
 
 
-class BetPolicy(BasePolicy):
+class BetPolicy(CheckpointedPolicy):
     """Behavior Transformer policy over a window of state and goal frames.
 
     :param observation_space: history observation space: ``state`` (W, Ds), ``goal`` (W, Dg)
@@ -98,7 +97,7 @@ class BetPolicy(BasePolicy):
             "action_space": self.action_space,
             "config": self.config,
             "bin_centers": self.bins.centers.detach().cpu().clone(),
-            "normalizer_statistics": _cpu_copy(self.normalizer.state_dict()),
+            "normalizer_statistics": cpu_state_copy(self.normalizer.state_dict()),
             "metadata": dict(self.metadata),
         }
 
@@ -148,63 +147,20 @@ class BetPolicy(BasePolicy):
             bins = torch.multinomial(torch.softmax(logits, dim=-1), 1, generator=generator).squeeze(-1)
         chosen = offsets[torch.arange(len(bins), device=bins.device), bins]
         action_pred = self.normalizer.action.unnormalize(self.bins.reconstruct(bins, chosen))[:, None]
-        low = torch.as_tensor(self.action_space.low, device=self.device)
-        high = torch.as_tensor(self.action_space.high, device=self.device)
-        return {"action": torch.clamp(action_pred, low, high), "action_pred": action_pred}
-
-    def _predict(self, observation: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
-        """SB3: the action (B, Da)."""
-        return self.predict_action(observation, deterministic=deterministic)["action"][:, 0]
-
-    def forward(self, observation: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
-        return self._predict(observation, deterministic)
-
-    def set_training_mode(self, mode: bool) -> None:
-        """SB3 calls this on every ``predict``; switch only when the mode changes."""
-        if self.training != mode:
-            self.train(mode)
-
-    def reset(self) -> None:
-        """The policy keeps no state between calls (the window lives in ``FrameHistory``)."""
-
-    # ------------------------------------------------------------------ SB3 policy files
-
-    def save(self, path: str | Path) -> None:
-        """SB3: write ``{"state_dict", "data": constructor parameters}`` atomically; :meth:`load` reads it."""
-        atomic_torch_save({"state_dict": self.state_dict(), "data": self._get_constructor_parameters()}, path)
-
-    @classmethod
-    def load(cls, path: str | Path, device: torch.device | str = "auto") -> BetPolicy:
-        """SB3: rebuild a policy written by :meth:`save`, on ``device``."""
-        device = get_device(device)
-        saved = torch.load(path, map_location=device, weights_only=False)  # the spaces are pickled objects
-        if not isinstance(saved, dict) or not {"state_dict", "data"} <= saved.keys():
-            hint = " (a versioned checkpoint: use BetPolicy.load_checkpoint)" if isinstance(saved, dict) else ""
-            raise ValueError(f"{path} is not an SB3 policy file with 'state_dict' and 'data'{hint}")
-        policy = cls(**saved["data"])
-        policy.load_state_dict(saved["state_dict"])
-        return policy.to(device)
+        return self.clipped(action_pred)
 
     # ------------------------------------------------------------------ versioned checkpoints
 
     def checkpoint_payload(self, fp16: bool = False, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
         """This policy in the versioned format of the module docstring (``fp16``: half-size weights)."""
-        dtype = torch.float16 if fp16 else torch.float32
         return {
             "format_version": FORMAT_VERSION,
             "kind": POLICY_KIND,
             "layout": self.layout.to_dict(),
             "network": self.config.to_dict(),
             "bins": self.bins.centers.detach().cpu().clone(),
-            "normalizer": _cpu_copy(self.normalizer.state_dict()),
-            "weights": _cpu_copy(self.network.state_dict(), dtype),
-            "weights_dtype": "float16" if fp16 else "float32",
-            "metadata": dict(self.metadata if metadata is None else metadata),
+            **stored_weights(self, fp16, metadata),
         }
-
-    def save_checkpoint(self, path: str | Path, fp16: bool = False, metadata: dict[str, Any] | None = None) -> Path:
-        """Write the versioned checkpoint atomically."""
-        return atomic_torch_save(self.checkpoint_payload(fp16=fp16, metadata=metadata), path)
 
     @classmethod
     def from_payload(cls, payload: dict[str, Any], device: str = "cpu") -> BetPolicy:
@@ -218,29 +174,12 @@ class BetPolicy(BasePolicy):
             payload["normalizer"],
             metadata=payload.get("metadata", {}),
         )
-        policy.network.load_state_dict({key: value.float() for key, value in payload["weights"].items()})
-        return policy.to(device).eval()
+        return load_stored_weights(policy, payload, device)
 
     @classmethod
-    def load_checkpoint(
-        cls,
-        path: str | Path,
-        device: str = "cpu",
-        observation_space: spaces.Dict | None = None,
-        action_space: spaces.Box | None = None,
-    ) -> BetPolicy:
-        """Load a versioned BeT policy (or training-run) checkpoint, in eval mode.
-
-        With ``observation_space`` and ``action_space`` (the env's, history-wrapped), a checkpoint
-        made for another layout is refused naming the field (``checkpoint history_length=10 but the env gives 30``).
-        """
-        payload = read_bet_payload(path)
-        if (observation_space is None) != (action_space is None):
-            raise ValueError("pass both observation_space and action_space to check a checkpoint against an env")
-        if observation_space is not None:
-            expected = layout_of_spaces(observation_space, action_space)
-            check_layout(ObservationLayout.from_dict(payload["layout"]), expected)
-        return cls.from_payload(payload, device)
+    def read_payload(cls, path: str | Path) -> dict[str, Any]:
+        """The policy payload of a BeT policy or training-run checkpoint (:func:`read_bet_payload`)."""
+        return read_bet_payload(path)
 
 
 def read_bet_payload(path: str | Path) -> dict[str, Any]:
@@ -273,11 +212,3 @@ def load_bet(path: str | Path, deterministic: bool = False, seed: int = 0) -> Di
     policy = BetPolicy.load_checkpoint(path)
     check_layout(policy.layout, env_frame_layout(), subject=f"{path} was trained for", source="the DMLoco envs give")
     return DiffusionBatchPolicy(policy, deterministic=deterministic, seed=seed)
-
-
-def _cpu_copy(tensors: dict[str, torch.Tensor], dtype: torch.dtype | None = None) -> dict[str, torch.Tensor]:
-    """Detached CPU copies of a state dict (floating tensors cast to ``dtype`` when given)."""
-    return {
-        key: value.detach().cpu().to(dtype if dtype is not None and value.is_floating_point() else value.dtype).clone()
-        for key, value in tensors.items()
-    }

@@ -19,13 +19,11 @@ focal loss does not: it depends on K); it is what the sweep in the README picks 
 
 from __future__ import annotations
 
-import json
 import math
-import resource
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 
@@ -33,16 +31,21 @@ from dmloco_algos.bet.binning import ActionBins
 from dmloco_algos.bet.config import RESUMABLE_CHANGES, BetTrainConfig
 from dmloco_algos.bet.data import BetWindows
 from dmloco_algos.bet.policy import FORMAT_VERSION, POLICY_KIND, RUN_KIND, BetPolicy, read_bet_payload
-from dmloco_algos.common.manifest import is_shipped_path, record_artifact
-from dmloco_algos.diffusion.checkpoint import ObservationLayout, atomic_torch_save
-from dmloco_algos.diffusion.data import load_episodes, split_episodes
+from dmloco_algos.common.runs import (
+    RunProgress,
+    check_resume_config,
+    finite_or_none,
+    load_loop_state,
+    read_summary,
+    resume_checkpoint,
+    run_checkpoint,
+    run_sizes,
+    ship_policy,
+)
+from dmloco_algos.diffusion.checkpoint import ObservationLayout
 from dmloco_algos.diffusion.network import count_parameters
-from dmloco_algos.diffusion.pretrain import cosine_with_warmup
+from dmloco_algos.diffusion.pretrain import cosine_with_warmup, save_run_checkpoint, split_run_episodes
 from dmloco_gym.io import atomic_write_json
-
-if TYPE_CHECKING:
-    from torch.utils.tensorboard import SummaryWriter
-    from tqdm import tqdm
 
 __all__ = ["BetTrainConfig", "read_summary", "ship", "train_bet", "validate"]
 
@@ -81,17 +84,14 @@ def train_bet(
     :param progress: show a tqdm bar.
     :param halt_at_step: stop at this step without a final checkpoint.
     """
-    from torch.utils.tensorboard import SummaryWriter
-    from tqdm import tqdm
-
     torch.set_num_threads(config.num_threads)
     run_dir = Path(run_dir)
     started = time.perf_counter()
     train_set, val_set = _windows(config)
     run = _restore(config, run_dir, train_set) if resume else _start(config, train_set)
-    writer = SummaryWriter(str(run_dir / "tb"), purge_step=run.step + 1 if resume else None)
-    wall_before = run.wall_time_s
-    bar = tqdm(total=config.steps, initial=run.step, desc="train BeT", unit="step", disable=not progress)
+    live = RunProgress(
+        run, run_dir, total=config.steps, desc="train BeT", show=progress, resume=resume, started=started
+    )
     run.policy.train()
     while run.step < config.steps:
         batch = train_set.sample(config.batch_size, run.generator)
@@ -104,25 +104,24 @@ def train_bet(
         for i, value in enumerate((loss.total, loss.focal, loss.offset)):
             run.window[i] += value.item()
         run.window[3] += 1
-        bar.update(1)
+        live.bar.update(1)
 
         if val_set is not None and run.step % config.val_every == 0:
             run.last_val = validate(run.policy, val_set, config)
             run.policy.train()
             for name, value in run.last_val.items():
-                writer.add_scalar(f"val/{name}", value, run.step)
+                live.writer.add_scalar(f"val/{name}", value, run.step)
         if run.step % config.log_every == 0 or run.step == config.steps:
-            _log(run, writer, bar)
+            _log(run, live)
         if halt_at_step is not None and run.step >= halt_at_step:
             break
         if run.step % config.checkpoint_every == 0 or run.step == config.steps:
-            run.wall_time_s = wall_before + time.perf_counter() - started
+            run.wall_time_s = live.wall_time_s()
             _save_run(run, config, run_dir)
-    bar.close()
-    writer.close()
+    live.close()
     if run.step < config.steps:
         return run_dir / "checkpoint.pt"
-    run.wall_time_s = wall_before + time.perf_counter() - started
+    run.wall_time_s = live.wall_time_s()
     if val_set is not None and not math.isfinite(run.last_val["action_mse"]):
         run.last_val = validate(run.policy, val_set, config)
     policy_path = run.policy.save_checkpoint(run_dir / "policy.pt", metadata=_metadata(run, config))
@@ -147,11 +146,8 @@ def validate(policy: BetPolicy, windows: BetWindows, config: BetTrainConfig) -> 
 
 
 def _windows(config: BetTrainConfig) -> tuple[BetWindows, BetWindows | None]:
-    episodes = [episode for name in config.dataset_ids for episode in load_episodes(name)]
-    train_ids, val_ids = split_episodes(len(episodes), config.val_fraction, config.seed)
-    train = BetWindows([episodes[i] for i in train_ids], config.history_length)
-    val = BetWindows([episodes[i] for i in val_ids], config.history_length) if val_ids else None
-    return train, val
+    train, val = split_run_episodes(config.dataset_ids, config.val_fraction, config.seed)
+    return BetWindows(train, config.history_length), BetWindows(val, config.history_length) if val else None
 
 
 def _fit_bins(config: BetTrainConfig, policy: BetPolicy, train_set: BetWindows) -> ActionBins:
@@ -189,61 +185,41 @@ def _start(config: BetTrainConfig, train_set: BetWindows) -> _Run:
 
 def _restore(config: BetTrainConfig, run_dir: Path, train_set: BetWindows) -> _Run:
     """The run saved in ``run_dir/checkpoint.pt``, after checking it was made with ``config``."""
-    path = run_dir / "checkpoint.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"resume: no checkpoint at {path}; start the run without --resume")
+    path = resume_checkpoint(run_dir)
     state = torch.load(path, map_location="cpu", weights_only=True)
     if state.get("kind") != RUN_KIND:
         raise ValueError(f"resume: {path} holds kind={state.get('kind')!r}, not a BeT run ({RUN_KIND!r})")
-    saved = BetTrainConfig.from_dict(state["config"]).to_dict()
-    for name, value in config.to_dict().items():
-        if name not in RESUMABLE_CHANGES and saved[name] != value:
-            raise ValueError(
-                f"resume: {path} was trained with {name}={saved[name]!r}, not {value!r}; "
-                f"resume with the same setting or start a new run directory"
-            )
+    check_resume_config(path, BetTrainConfig.from_dict(state["config"]).to_dict(), config.to_dict(), RESUMABLE_CHANGES)
     run = _start(config, train_set)
     policy = BetPolicy.from_payload(read_bet_payload(path)).train()
     run.policy.load_state_dict(policy.state_dict())
-    run.optimizer.load_state_dict(state["optimizer"])
-    run.lr_scheduler.load_state_dict(state["lr_scheduler"])
-    run.generator.set_state(state["rng"]["generator"])
-    torch.set_rng_state(state["rng"]["torch"])
-    run.step, run.history, run.window = int(state["step"]), state["history"], state["window"]
-    run.wall_time_s, run.last_val = float(state["wall_time_s"]), dict(state["last_val"])
+    load_loop_state(run, state)
+    run.last_val = dict(state["last_val"])
     return run
 
 
 def _save_run(run: _Run, config: BetTrainConfig, run_dir: Path) -> None:
-    atomic_torch_save(
-        {
-            "format_version": FORMAT_VERSION,
-            "kind": RUN_KIND,
-            "policy": run.policy.checkpoint_payload(metadata=_metadata(run, config)),
-            "optimizer": run.optimizer.state_dict(),
-            "lr_scheduler": run.lr_scheduler.state_dict(),
-            "rng": {"generator": run.generator.get_state(), "torch": torch.get_rng_state()},
-            "step": run.step,
-            "history": run.history,
-            "window": run.window,
-            "wall_time_s": run.wall_time_s,
-            "last_val": run.last_val,
-            "config": config.to_dict(),
-        },
-        run_dir / "checkpoint.pt",
+    save_run_checkpoint(
+        run,
+        run_dir,
+        config.to_dict(),
+        format_version=FORMAT_VERSION,
+        kind=RUN_KIND,
+        policy=run.policy.checkpoint_payload(metadata=_metadata(run, config)),
+        last_val=run.last_val,
     )
 
 
-def _log(run: _Run, writer: SummaryWriter, bar: tqdm) -> None:
+def _log(run: _Run, live: RunProgress) -> None:
     total, focal, offset, count = run.window
     count = max(count, 1.0)
     lr = run.lr_scheduler.get_last_lr()[0]
     for name, value in (("loss", total), ("focal", focal), ("offset", offset)):
-        writer.add_scalar(f"train/{name}", value / count, run.step)
-    writer.add_scalar("train/lr", lr, run.step)
+        live.writer.add_scalar(f"train/{name}", value / count, run.step)
+    live.writer.add_scalar("train/lr", lr, run.step)
     run.history.append([run.step, total / count, run.last_val["loss"], run.last_val["action_mse"]])
     run.window = [0.0, 0.0, 0.0, 0.0]
-    bar.set_postfix(loss=f"{total / count:.4f}", val_mse=f"{run.last_val['action_mse']:.4f}", lr=f"{lr:.2e}")
+    live.bar.set_postfix(loss=f"{total / count:.4f}", val_mse=f"{run.last_val['action_mse']:.4f}", lr=f"{lr:.2e}")
 
 
 def _metadata(run: _Run, config: BetTrainConfig) -> dict[str, Any]:
@@ -259,56 +235,31 @@ def _metadata(run: _Run, config: BetTrainConfig) -> dict[str, Any]:
 def _write_summary(
     run: _Run, config: BetTrainConfig, run_dir: Path, train_set: BetWindows, val_set: BetWindows | None
 ) -> None:
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     atomic_write_json(
         run_dir / "summary.json",
         {
             "config": config.to_dict(),
             "step": run.step,
             "train_loss": run.history[-1][1] if run.history else None,
-            "val_loss": _finite_or_none(run.last_val["loss"]),
-            "val_action_mse": _finite_or_none(run.last_val["action_mse"]),
-            "history": [[_finite_or_none(value) for value in point] for point in run.history],
-            "wall_time_s": round(run.wall_time_s, 2),
-            "peak_memory_mb": round(peak_kb / 1024, 1),
-            "parameters": count_parameters(run.policy.network),
-            "train_episodes": len(train_set.episodes),
-            "train_windows": len(train_set),
-            "epochs": round(run.step * config.batch_size / len(train_set), 2),
-            "val_episodes": len(val_set.episodes) if val_set is not None else 0,
+            "val_loss": finite_or_none(run.last_val["loss"]),
+            "val_action_mse": finite_or_none(run.last_val["action_mse"]),
+            "history": [[finite_or_none(value) for value in point] for point in run.history],
+            **run_sizes(run, count_parameters(run.policy.network), config.batch_size, train_set, val_set),
             "torch_threads": torch.get_num_threads(),
         },
     )
 
 
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None
-
-
 def ship(run_dir_or_checkpoint: str | Path, path: str | Path, command: str = "", name: str = "bet") -> Path:
     """Write a run's policy as a float16 checkpoint; a file shipped into the package assets is
     recorded as the artifact ``name`` in the manifest, with ``command``."""
-    source = Path(run_dir_or_checkpoint)
-    if source.is_dir():
-        source = source / "checkpoint.pt"
-    policy = BetPolicy.from_payload(read_bet_payload(source))
-    shipped = policy.save_checkpoint(path, fp16=True)
-    if is_shipped_path(shipped):
-        summary = source.parent / "summary.json"
-        wall_time_s = json.loads(summary.read_text())["wall_time_s"] if summary.exists() else None
-        record_artifact(
-            name,
-            shipped,
-            kind=POLICY_KIND,
-            steps=policy.metadata.get("step"),
-            wall_time_s=wall_time_s,
-            command=command or f"dmloco pretrain-bet --run-dir {source.parent} --ship {path}",
-            format_version=FORMAT_VERSION,
-            dataset=policy.metadata.get("dataset"),
-        )
-    return shipped
-
-
-def read_summary(run_dir: str | Path) -> dict[str, Any]:
-    """The run's ``summary.json``."""
-    return json.loads((Path(run_dir) / "summary.json").read_text())
+    source = run_checkpoint(run_dir_or_checkpoint)
+    return ship_policy(
+        BetPolicy.from_payload(read_bet_payload(source)),
+        source,
+        path,
+        name=name,
+        kind=POLICY_KIND,
+        format_version=FORMAT_VERSION,
+        command=command or f"dmloco pretrain-bet --run-dir {source.parent} --ship {path}",
+    )

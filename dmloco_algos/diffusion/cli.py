@@ -58,8 +58,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def pretrain_command(config, run_dir: Path, ship: Path | None = None) -> str:
     """The ``dmloco pretrain`` command line that runs ``config`` (recorded with a shipped policy)."""
-    flags = config_flags(config, only=PRETRAIN_FIELDS, flags=FLAGS)
-    return " ".join(["dmloco pretrain", *flags, f"--run-dir {run_dir}", *([f"--ship {ship}"] if ship else [])])
+    return run_command_line("pretrain", config_flags(config, only=PRETRAIN_FIELDS, flags=FLAGS), run_dir, ship)
+
+
+def run_command_line(subcommand: str, flags: list[str], run_dir: Path, ship: Path | None = None) -> str:
+    """``dmloco SUBCOMMAND FLAGS --run-dir RUN_DIR [--ship SHIP]``: a training run's command line."""
+    return " ".join([f"dmloco {subcommand}", *flags, f"--run-dir {run_dir}", *([f"--ship {ship}"] if ship else [])])
 
 
 def run_pretrain(args: argparse.Namespace) -> int:

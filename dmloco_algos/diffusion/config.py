@@ -223,7 +223,7 @@ class PretrainConfig:
     @property
     def dataset_ids(self) -> list[str]:
         """The Minari ids named by :attr:`dataset`."""
-        return [name.strip() for name in self.dataset.split(",") if name.strip()]
+        return split_dataset_ids(self.dataset)
 
     @property
     def network_config(self) -> NetworkConfig:
@@ -276,4 +276,9 @@ class PretrainConfig:
 
 
 RESUMABLE_CHANGES: frozenset[str] = frozenset({"checkpoint_every", "log_every", "val_every", "num_threads"})
-"""Config fields a resumed run may change (they do not alter the optimisation)."""
+"""Config fields a resumed run (diffusion or BeT) may change (they do not alter the optimisation)."""
+
+
+def split_dataset_ids(dataset: str) -> list[str]:
+    """The Minari ids named by a ``dataset`` setting: one id, or several joined by commas."""
+    return [name.strip() for name in dataset.split(",") if name.strip()]

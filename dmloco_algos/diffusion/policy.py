@@ -43,7 +43,7 @@ Two file formats:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 import torch.nn.functional as F
@@ -71,13 +71,120 @@ from dmloco_algos.diffusion.schedulers import make_noise_scheduler, make_samplin
 
 __all__ = [
     "SAMPLERS",
+    "CheckpointedPolicy",
     "DiffusionPolicy",
     "SamplerConfig",
+    "cpu_state_copy",
+    "load_stored_weights",
     "make_noise_scheduler",
+    "stored_weights",
 ]
 
+PolicyT = TypeVar("PolicyT", bound=nn.Module)
+_Self = TypeVar("_Self", bound="CheckpointedPolicy")
 
-class DiffusionPolicy(BasePolicy):
+
+class CheckpointedPolicy(BasePolicy):
+    """SB3 glue shared by the offline-trained action policies (:class:`DiffusionPolicy`, BeT's).
+
+    A subclass defines ``predict_action(observation, deterministic)`` (a dict with ``action``,
+    clipped to the action space, and ``action_pred``, both (B, Ta, Da)), ``checkpoint_payload``,
+    ``_get_constructor_parameters``, :meth:`read_payload` and :meth:`from_payload`; this class
+    gives SB3's ``predict`` path, the SB3 policy files (:meth:`save` / :meth:`load`),
+    :meth:`save_checkpoint` and :meth:`load_checkpoint`. Such a policy keeps no state between
+    calls (history windows live in ``FrameHistory``, chunk playback in the batch policy).
+    """
+
+    @classmethod
+    def read_payload(cls, path: str | Path) -> dict[str, Any]:
+        """The policy payload of a checkpoint of this kind, its kind and version checked."""
+        raise NotImplementedError
+
+    @classmethod
+    def from_payload(cls: type[_Self], payload: dict[str, Any], device: str = "cpu") -> _Self:
+        """Rebuild a policy from ``checkpoint_payload`` output, in eval mode."""
+        raise NotImplementedError
+
+    def clipped(self, action_pred: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``predict_action``'s result: ``action_pred`` and its copy clipped to the action space."""
+        low = torch.as_tensor(self.action_space.low, device=self.device)
+        high = torch.as_tensor(self.action_space.high, device=self.device)
+        return {"action": torch.clamp(action_pred, low, high), "action_pred": action_pred}
+
+    def _predict(self, observation: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
+        """SB3: the first action of the predicted chunk, (B, Da)."""
+        return self.predict_action(observation, deterministic=deterministic)["action"][:, 0]
+
+    def forward(self, observation: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
+        return self._predict(observation, deterministic)
+
+    def set_training_mode(self, mode: bool) -> None:
+        """SB3 calls this on every ``predict``; switching only when the mode changes saves a walk
+        over all modules per action."""
+        if self.training != mode:
+            self.train(mode)
+
+    def reset(self) -> None:
+        """The policy keeps no state between calls."""
+
+    def save(self, path: str | Path) -> None:
+        """SB3: write ``{"state_dict", "data": constructor parameters}`` (atomically); :meth:`load` reads it.
+
+        For the versioned, ``weights_only``-safe checkpoint that ``dmloco evaluate`` and the
+        shipped assets use, see :meth:`save_checkpoint`.
+        """
+        atomic_torch_save({"state_dict": self.state_dict(), "data": self._get_constructor_parameters()}, path)
+
+    @classmethod
+    def load(cls: type[_Self], path: str | Path, device: torch.device | str = "auto") -> _Self:
+        """SB3: rebuild a policy written by :meth:`save`, on ``device``.
+
+        A versioned checkpoint (:meth:`save_checkpoint`, the shipped assets) is refused with a
+        pointer to ``load_checkpoint``.
+        """
+        device = get_device(device)
+        saved = torch.load(path, map_location=device, weights_only=False)  # the spaces are pickled objects
+        if not isinstance(saved, dict) or not {"state_dict", "data"} <= saved.keys():
+            versioned = isinstance(saved, dict) and "format_version" in saved
+            hint = f" (a versioned checkpoint: use {cls.__name__}.load_checkpoint)" if versioned else ""
+            raise ValueError(f"{path} is not an SB3 policy file with 'state_dict' and 'data'{hint}")
+        policy = cls(**saved["data"])
+        policy.load_state_dict(saved["state_dict"])
+        return policy.to(device)
+
+    def save_checkpoint(self, path: str | Path, fp16: bool = False, metadata: dict[str, Any] | None = None) -> Path:
+        """Write the versioned checkpoint (``checkpoint_payload``) atomically (temporary file + ``os.replace``)."""
+        return atomic_torch_save(self.checkpoint_payload(fp16=fp16, metadata=metadata), path)
+
+    @classmethod
+    def load_checkpoint(
+        cls: type[_Self],
+        path: str | Path,
+        device: str = "cpu",
+        observation_space: spaces.Dict | None = None,
+        action_space: spaces.Box | None = None,
+        action_horizon: int | None = None,
+    ) -> _Self:
+        """Load a versioned policy (or training-run) checkpoint (:meth:`read_payload`), in eval mode.
+
+        With ``observation_space`` / ``action_space`` (the env's, history-wrapped) and
+        ``action_horizon``, a checkpoint made for another layout is refused with an error that
+        names the differing field (``checkpoint history_length=10 but the env gives 30``).
+        """
+        payload = cls.read_payload(path)
+        layout = ObservationLayout.from_dict(payload["layout"])
+        expected: dict[str, int] = {}
+        if observation_space is not None or action_space is not None:
+            if observation_space is None or action_space is None:
+                raise ValueError("pass both observation_space and action_space to check a checkpoint against an env")
+            expected.update(layout_of_spaces(observation_space, action_space))
+        if action_horizon is not None:
+            expected["action_horizon"] = action_horizon
+        check_layout(layout, expected)
+        return cls.from_payload(payload, device)
+
+
+class DiffusionPolicy(CheckpointedPolicy):
     """Diffusion policy over action sequences, conditioned on the state and goal history.
 
     Every constructor argument is plain data (spaces, configs, tensors), so the policy rebuilds
@@ -166,7 +273,7 @@ class DiffusionPolicy(BasePolicy):
             "action_space": self.action_space,
             "unet": self.network.config,
             "noise_scheduler_config": scheduler_config(self.noise_scheduler),
-            "normalizer_statistics": _cpu_copy(self.normalizer.state_dict()),
+            "normalizer_statistics": cpu_state_copy(self.normalizer.state_dict()),
             "action_horizon": self.layout.action_horizon,
             "sampler": self.sampler,
             "metadata": dict(self.metadata),
@@ -262,52 +369,7 @@ class DiffusionPolicy(BasePolicy):
         obs_embedding = self.network.encode_obs(self.normalizer.normalize_obs(state, goal))
         noise = self.initial_noise(state.shape[0], generator, shared=deterministic)
         action_pred = self.normalizer.action.unnormalize(self._denoise(noise, obs_embedding, generator))
-        low = torch.as_tensor(self.action_space.low, device=self.device)
-        high = torch.as_tensor(self.action_space.high, device=self.device)
-        return {"action": torch.clamp(action_pred, low, high), "action_pred": action_pred}
-
-    def _predict(self, observation: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
-        """SB3: the first action of a sampled chunk, (B, Da)."""
-        return self.predict_action(observation, deterministic=deterministic)["action"][:, 0]
-
-    def forward(self, observation: dict[str, torch.Tensor], deterministic: bool = False) -> torch.Tensor:
-        return self._predict(observation, deterministic)
-
-    def set_training_mode(self, mode: bool) -> None:
-        """SB3 calls this on every ``predict``; switching only when the mode changes saves a walk
-        over all modules per action."""
-        if self.training != mode:
-            self.train(mode)
-
-    def reset(self) -> None:
-        """The policy keeps no state between calls (chunk playback lives in :class:`DiffusionBatchPolicy`)."""
-
-    # ------------------------------------------------------------------ SB3 policy files
-
-    def save(self, path: str | Path) -> None:
-        """SB3: write ``{"state_dict", "data": constructor parameters}`` (atomically); :meth:`load` reads it.
-
-        For the versioned, ``weights_only``-safe checkpoint that ``dmloco evaluate`` and the
-        shipped assets use, see :meth:`save_checkpoint`.
-        """
-        atomic_torch_save({"state_dict": self.state_dict(), "data": self._get_constructor_parameters()}, path)
-
-    @classmethod
-    def load(cls, path: str | Path, device: torch.device | str = "auto") -> DiffusionPolicy:
-        """SB3: rebuild a policy written by :meth:`save` (``cls(**data)``, then its state dict), on ``device``.
-
-        A versioned checkpoint (:meth:`save_checkpoint`, ``dmloco pretrain``) is refused with a
-        pointer to :meth:`load_checkpoint`.
-        """
-        device = get_device(device)
-        saved = torch.load(path, map_location=device, weights_only=False)  # the spaces are pickled objects
-        if not isinstance(saved, dict) or not {"state_dict", "data"} <= saved.keys():
-            versioned = isinstance(saved, dict) and "format_version" in saved
-            hint = " (a versioned checkpoint: use DiffusionPolicy.load_checkpoint)" if versioned else ""
-            raise ValueError(f"{path} is not an SB3 policy file with 'state_dict' and 'data'{hint}")
-        policy = cls(**saved["data"])
-        policy.load_state_dict(saved["state_dict"])
-        return policy.to(device)
+        return self.clipped(action_pred)
 
     # ------------------------------------------------------------------ versioned checkpoints
 
@@ -317,7 +379,6 @@ class DiffusionPolicy(BasePolicy):
         :param fp16: store the network weights as float16 (half the size, for shipping).
         :param metadata: free-form facts to store with it (dataset, step, losses); :attr:`metadata` when None.
         """
-        dtype = torch.float16 if fp16 else torch.float32
         return {
             "format_version": FORMAT_VERSION,
             "kind": POLICY_KIND,
@@ -325,15 +386,8 @@ class DiffusionPolicy(BasePolicy):
             "network": self.network.config.to_dict(),
             "scheduler": scheduler_config(self.noise_scheduler),
             "sampler": self.sampler.to_dict(),
-            "normalizer": _cpu_copy(self.normalizer.state_dict()),
-            "weights": _cpu_copy(self.network.state_dict(), dtype),
-            "weights_dtype": "float16" if fp16 else "float32",
-            "metadata": dict(self.metadata if metadata is None else metadata),
+            **stored_weights(self, fp16, metadata),
         }
-
-    def save_checkpoint(self, path: str | Path, fp16: bool = False, metadata: dict[str, Any] | None = None) -> Path:
-        """Write the versioned checkpoint (:meth:`checkpoint_payload`) atomically (temporary file + ``os.replace``)."""
-        return atomic_torch_save(self.checkpoint_payload(fp16=fp16, metadata=metadata), path)
 
     @classmethod
     def from_payload(cls, payload: dict[str, Any], device: str = "cpu") -> DiffusionPolicy:
@@ -349,37 +403,36 @@ class DiffusionPolicy(BasePolicy):
             sampler=SamplerConfig(**payload["sampler"]),
             metadata=payload.get("metadata", {}),
         )
-        policy.network.load_state_dict({key: value.float() for key, value in payload["weights"].items()})
-        return policy.to(device).eval()
+        return load_stored_weights(policy, payload, device)
 
     @classmethod
-    def load_checkpoint(
-        cls,
-        path: str | Path,
-        device: str = "cpu",
-        observation_space: spaces.Dict | None = None,
-        action_space: spaces.Box | None = None,
-        action_horizon: int | None = None,
-    ) -> DiffusionPolicy:
-        """Load a versioned policy (or pretraining-run) checkpoint, in eval mode.
-
-        With ``observation_space`` / ``action_space`` (the env's, history-wrapped) and
-        ``action_horizon``, a checkpoint made for another layout is refused with an error that
-        names the differing field (``checkpoint history_length=10 but the env gives 30``).
-        """
-        payload = read_policy_payload(path)
-        layout = ObservationLayout.from_dict(payload["layout"])
-        expected: dict[str, int] = {}
-        if observation_space is not None or action_space is not None:
-            if observation_space is None or action_space is None:
-                raise ValueError("pass both observation_space and action_space to check a checkpoint against an env")
-            expected.update(layout_of_spaces(observation_space, action_space))
-        if action_horizon is not None:
-            expected["action_horizon"] = action_horizon
-        check_layout(layout, expected)
-        return cls.from_payload(payload, device)
+    def read_payload(cls, path: str | Path) -> dict[str, Any]:
+        """The policy payload of a policy or pretraining-run checkpoint, its kind and version checked."""
+        return read_policy_payload(path)
 
 
-def _cpu_copy(tensors: dict[str, torch.Tensor], dtype: torch.dtype | None = None) -> dict[str, torch.Tensor]:
-    """Detached CPU copies of a state dict (cast to ``dtype`` when given)."""
-    return {key: value.detach().cpu().to(dtype or value.dtype).clone() for key, value in tensors.items()}
+def stored_weights(policy: nn.Module, fp16: bool, metadata: dict[str, Any] | None) -> dict[str, Any]:
+    """The entries of a versioned checkpoint payload that hold ``policy``'s normalizer, network
+    weights (float16 with ``fp16``) and metadata (``policy.metadata`` when ``metadata`` is None);
+    :func:`load_stored_weights` reads them back. ``policy`` has ``normalizer``, ``network`` and ``metadata``."""
+    return {
+        "normalizer": cpu_state_copy(policy.normalizer.state_dict()),
+        "weights": cpu_state_copy(policy.network.state_dict(), torch.float16 if fp16 else torch.float32),
+        "weights_dtype": "float16" if fp16 else "float32",
+        "metadata": dict(policy.metadata if metadata is None else metadata),
+    }
+
+
+def load_stored_weights(policy: PolicyT, payload: dict[str, Any], device: str = "cpu") -> PolicyT:
+    """``policy`` (freshly built from ``payload``) with the payload's network weights, cast to
+    float32, on ``device``, in eval mode."""
+    policy.network.load_state_dict({key: value.float() for key, value in payload["weights"].items()})
+    return policy.to(device).eval()
+
+
+def cpu_state_copy(tensors: dict[str, torch.Tensor], dtype: torch.dtype | None = None) -> dict[str, torch.Tensor]:
+    """Detached CPU copies of a state dict (floating tensors cast to ``dtype`` when given)."""
+    return {
+        key: value.detach().cpu().to(dtype if dtype is not None and value.is_floating_point() else value.dtype).clone()
+        for key, value in tensors.items()
+    }

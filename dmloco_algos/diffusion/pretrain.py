@@ -23,18 +23,28 @@ bit for bit (``tests/test_diffusion_pretrain.py`` checks it).
 from __future__ import annotations
 
 import copy
-import json
 import math
-import resource
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 from torch import nn
 
-from dmloco_algos.common.manifest import is_shipped_path, record_artifact
+from dmloco_algos.common.runs import (
+    LoopRun,
+    RunProgress,
+    check_resume_config,
+    finite_or_none,
+    load_loop_state,
+    loop_state,
+    read_summary,
+    resume_checkpoint,
+    run_checkpoint,
+    run_sizes,
+    ship_policy,
+)
 from dmloco_algos.diffusion.checkpoint import (
     FORMAT_VERSION,
     POLICY_KIND,
@@ -51,11 +61,17 @@ from dmloco_algos.diffusion.network import count_parameters
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_gym.io import atomic_write_json
 
-if TYPE_CHECKING:
-    from torch.utils.tensorboard import SummaryWriter
-    from tqdm import tqdm
-
-__all__ = ["EMA", "PretrainConfig", "cosine_with_warmup", "pretrain", "read_summary", "ship", "validation_loss"]
+__all__ = [
+    "EMA",
+    "PretrainConfig",
+    "cosine_with_warmup",
+    "pretrain",
+    "read_summary",
+    "save_run_checkpoint",
+    "ship",
+    "split_run_episodes",
+    "validation_loss",
+]
 
 
 class EMA:
@@ -153,17 +169,12 @@ def pretrain(
     :param halt_at_step: stop at this step without a final checkpoint, as if the process were
         killed there (for tests); the run can then be resumed.
     """
-    from torch.utils.tensorboard import SummaryWriter
-    from tqdm import tqdm
-
     torch.set_num_threads(config.num_threads)
     run_dir = Path(run_dir)
     started = time.perf_counter()
     train_set, val_set = _windows(config)
     run = _restore(config, run_dir, train_set) if resume else _start(config, train_set)
-    writer = SummaryWriter(str(run_dir / "tb"), purge_step=run.step + 1 if resume else None)
-    wall_before = run.wall_time_s
-    bar = tqdm(total=config.steps, initial=run.step, desc="pretrain", unit="step", disable=not progress)
+    live = RunProgress(run, run_dir, total=config.steps, desc="pretrain", show=progress, resume=resume, started=started)
     run.policy.train()
     while run.step < config.steps:
         # one optimizer step on a fresh batch of windows
@@ -176,23 +187,22 @@ def pretrain(
         run.step += 1
         run.window[0] += loss.item()
         run.window[1] += 1
-        bar.update(1)
+        live.bar.update(1)
 
         if val_set is not None and run.step % config.val_every == 0:
             run.last_val_loss = validation_loss(run.ema_policy, val_set, config)
-            writer.add_scalar("val/loss", run.last_val_loss, run.step)
+            live.writer.add_scalar("val/loss", run.last_val_loss, run.step)
         if run.step % config.log_every == 0 or run.step == config.steps:
-            _log(run, writer, bar)
+            _log(run, live)
         if halt_at_step is not None and run.step >= halt_at_step:
             break  # simulated kill: whatever was checkpointed last is what survives
         if run.step % config.checkpoint_every == 0 or run.step == config.steps:
-            run.wall_time_s = wall_before + time.perf_counter() - started
+            run.wall_time_s = live.wall_time_s()
             _save_run(run, config, run_dir)
-    bar.close()
-    writer.close()
+    live.close()
     if run.step < config.steps:
         return run_dir / "checkpoint.pt"
-    run.wall_time_s = wall_before + time.perf_counter() - started
+    run.wall_time_s = live.wall_time_s()
     if val_set is not None and not math.isfinite(run.last_val_loss):
         run.last_val_loss = validation_loss(run.ema_policy, val_set, config)
     policy_path = run.ema_policy.save_checkpoint(run_dir / "policy.pt", metadata=_metadata(run, config))
@@ -211,16 +221,18 @@ def validation_loss(policy: DiffusionPolicy, windows: HistoryWindows, config: Pr
     return sum(losses) / len(losses)
 
 
+def split_run_episodes(dataset_ids: list[str], val_fraction: float, seed: int) -> tuple[list[Any], list[Any]]:
+    """The episodes of the datasets ``dataset_ids`` (pooled), split by episode into training and
+    validation ones (:func:`~dmloco_algos.diffusion.data.split_episodes`, seeded)."""
+    episodes = [episode for name in dataset_ids for episode in load_episodes(name)]
+    train_ids, val_ids = split_episodes(len(episodes), val_fraction, seed)
+    return [episodes[i] for i in train_ids], [episodes[i] for i in val_ids]
+
+
 def _windows(config: PretrainConfig) -> tuple[HistoryWindows, HistoryWindows | None]:
-    episodes = [episode for name in config.dataset_ids for episode in load_episodes(name)]
-    train_ids, val_ids = split_episodes(len(episodes), config.val_fraction, config.seed)
-    train = HistoryWindows([episodes[i] for i in train_ids], config.history_length, config.action_horizon)
-    val = (
-        HistoryWindows([episodes[i] for i in val_ids], config.history_length, config.action_horizon)
-        if val_ids
-        else None
-    )
-    return train, val
+    train, val = split_run_episodes(config.dataset_ids, config.val_fraction, config.seed)
+    windows = HistoryWindows(train, config.history_length, config.action_horizon)
+    return windows, HistoryWindows(val, config.history_length, config.action_horizon) if val else None
 
 
 def _start(config: PretrainConfig, train_set: HistoryWindows) -> _Run:
@@ -277,61 +289,53 @@ def _initial_policy(config: PretrainConfig, layout: ObservationLayout) -> Diffus
 
 def _restore(config: PretrainConfig, run_dir: Path, train_set: HistoryWindows) -> _Run:
     """The run saved in ``run_dir/checkpoint.pt``, after checking it was made with ``config``."""
-    path = run_dir / "checkpoint.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"resume: no checkpoint at {path}; start the run without --resume")
+    path = resume_checkpoint(run_dir)
     state = read_checkpoint(path)
-    saved = PretrainConfig.from_dict(state["config"]).to_dict()
-    for name, value in config.to_dict().items():
-        if name not in RESUMABLE_CHANGES and saved[name] != value:
-            raise ValueError(
-                f"resume: {path} was trained with {name}={saved[name]!r}, not {value!r}; "
-                f"resume with the same setting or start a new run directory"
-            )
+    check_resume_config(path, PretrainConfig.from_dict(state["config"]).to_dict(), config.to_dict(), RESUMABLE_CHANGES)
     run = _start(config, train_set)
     run.policy.network.load_state_dict(state["model"])
     run.policy.normalizer.load_state_dict(state["policy"]["normalizer"])
     run.ema.load_state_dict(state["ema"])
-    run.optimizer.load_state_dict(state["optimizer"])
-    run.lr_scheduler.load_state_dict(state["lr_scheduler"])
-    run.generator.set_state(state["rng"]["generator"])
-    torch.set_rng_state(state["rng"]["torch"])
-    run.step, run.history, run.window = int(state["step"]), state["history"], state["window"]
-    run.wall_time_s, run.last_val_loss = float(state["wall_time_s"]), float(state["last_val_loss"])
+    load_loop_state(run, state)
+    run.last_val_loss = float(state["last_val_loss"])
     return run
 
 
 def _save_run(run: _Run, config: PretrainConfig, run_dir: Path) -> None:
-    atomic_torch_save(
-        {
-            "format_version": FORMAT_VERSION,
-            "kind": RUN_KIND,
-            "policy": run.ema_policy.checkpoint_payload(metadata=_metadata(run, config)),
-            "model": run.policy.network.state_dict(),
-            "ema": run.ema.state_dict(),
-            "optimizer": run.optimizer.state_dict(),
-            "lr_scheduler": run.lr_scheduler.state_dict(),
-            "rng": {"generator": run.generator.get_state(), "torch": torch.get_rng_state()},
-            "step": run.step,
-            "history": run.history,
-            "window": run.window,
-            "wall_time_s": run.wall_time_s,
-            "last_val_loss": run.last_val_loss,
-            "config": config.to_dict(),
-        },
+    save_run_checkpoint(
+        run,
+        run_dir,
+        config.to_dict(),
+        format_version=FORMAT_VERSION,
+        kind=RUN_KIND,
+        policy=run.ema_policy.checkpoint_payload(metadata=_metadata(run, config)),
+        model=run.policy.network.state_dict(),
+        ema=run.ema.state_dict(),
+        last_val_loss=run.last_val_loss,
+    )
+
+
+def save_run_checkpoint(
+    run: LoopRun, run_dir: Path, config: dict[str, Any], *, format_version: int, kind: str, **entries: Any
+) -> Path:
+    """Write ``run_dir/checkpoint.pt`` atomically: ``format_version``, ``kind``, the trainer's own
+    ``entries`` (the policy payload first), the loop state (:func:`~dmloco_algos.common.runs.loop_state`)
+    and ``config``."""
+    return atomic_torch_save(
+        {"format_version": format_version, "kind": kind, **entries, **loop_state(run), "config": config},
         run_dir / "checkpoint.pt",
     )
 
 
-def _log(run: _Run, writer: SummaryWriter, bar: tqdm) -> None:
+def _log(run: _Run, live: RunProgress) -> None:
     total, count = run.window
     mean = total / max(count, 1.0)
     lr = run.lr_scheduler.get_last_lr()[0]
-    writer.add_scalar("train/loss", mean, run.step)
-    writer.add_scalar("train/lr", lr, run.step)
+    live.writer.add_scalar("train/loss", mean, run.step)
+    live.writer.add_scalar("train/lr", lr, run.step)
     run.history.append([run.step, mean, run.last_val_loss])
     run.window = [0.0, 0.0]
-    bar.set_postfix(loss=f"{mean:.4f}", val=f"{run.last_val_loss:.4f}", lr=f"{lr:.2e}")
+    live.bar.set_postfix(loss=f"{mean:.4f}", val=f"{run.last_val_loss:.4f}", lr=f"{lr:.2e}")
 
 
 def _metadata(run: _Run, config: PretrainConfig) -> dict[str, Any]:
@@ -348,30 +352,19 @@ def _metadata(run: _Run, config: PretrainConfig) -> dict[str, Any]:
 def _write_summary(
     run: _Run, config: PretrainConfig, run_dir: Path, train_set: HistoryWindows, val_set: HistoryWindows | None
 ) -> None:
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
     atomic_write_json(
         run_dir / "summary.json",
         {
             "config": config.to_dict(),
             "step": run.step,
             "train_loss": run.history[-1][1] if run.history else None,
-            "val_loss": run.last_val_loss if math.isfinite(run.last_val_loss) else None,
-            "history": [[_finite_or_none(value) for value in point] for point in run.history],
-            "wall_time_s": round(run.wall_time_s, 2),
-            "peak_memory_mb": round(peak_kb / 1024, 1),
-            "parameters": count_parameters(run.policy.network),
-            "train_episodes": len(train_set.episodes),
-            "train_windows": len(train_set),
-            "epochs": round(run.step * config.batch_size / len(train_set), 2),
-            "val_episodes": len(val_set.episodes) if val_set is not None else 0,
+            "val_loss": finite_or_none(run.last_val_loss),
+            "history": [[finite_or_none(value) for value in point] for point in run.history],
+            **run_sizes(run, count_parameters(run.policy.network), config.batch_size, train_set, val_set),
             "val_windows": len(val_set) if val_set is not None else 0,
             "torch_threads": torch.get_num_threads(),
         },
     )
-
-
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None  # JSON has no NaN
 
 
 def ship(
@@ -379,27 +372,13 @@ def ship(
 ) -> Path:
     """Write a run's EMA policy as a float16 checkpoint (for ``dmloco_algos/assets``); a file shipped
     into the package assets is recorded as the artifact ``name`` in the manifest, with ``command``."""
-    source = Path(run_dir_or_checkpoint)
-    if source.is_dir():
-        source = source / "checkpoint.pt"
-    policy = DiffusionPolicy.from_payload(read_policy_payload(source))
-    shipped = policy.save_checkpoint(path, fp16=True)
-    if is_shipped_path(shipped):
-        summary = source.parent / "summary.json"
-        wall_time_s = json.loads(summary.read_text())["wall_time_s"] if summary.exists() else None
-        record_artifact(
-            name,
-            shipped,
-            kind=POLICY_KIND,
-            steps=policy.metadata.get("step"),
-            wall_time_s=wall_time_s,
-            command=command or f"dmloco pretrain --run-dir {source.parent} --ship {path}",
-            format_version=FORMAT_VERSION,
-            dataset=policy.metadata.get("dataset"),
-        )
-    return shipped
-
-
-def read_summary(run_dir: str | Path) -> dict[str, Any]:
-    """The run's ``summary.json``."""
-    return json.loads((Path(run_dir) / "summary.json").read_text())
+    source = run_checkpoint(run_dir_or_checkpoint)
+    return ship_policy(
+        DiffusionPolicy.from_payload(read_policy_payload(source)),
+        source,
+        path,
+        name=name,
+        kind=POLICY_KIND,
+        format_version=FORMAT_VERSION,
+        command=command or f"dmloco pretrain --run-dir {source.parent} --ship {path}",
+    )
