@@ -19,6 +19,7 @@ STAGE_CLIS: tuple[str, ...] = (
     "dmloco_algos.data.cli",
     "dmloco_algos.diffusion.cli",
     "dmloco_algos.bet.cli",
+    "dmloco_algos.cassi.cli",
     "dmloco_algos.language.cli",
     "dmloco_algos.dppo.cli",
     "dmloco_algos.deploy.cli",

@@ -26,14 +26,18 @@ POLICY_REGISTRY: dict[str, PolicyEntry] = {
     **{f"expert-{gait}": f"dmloco_algos.experts.policy:load_expert:{gait}" for gait in GAITS},
     "dmloco": "dmloco_algos.diffusion.loading:load_finetuned",
     "dmloco-pretrained": "dmloco_algos.diffusion.loading:load_pretrained",
+    "dmloco-pretrained-ddpm100": "dmloco_algos.diffusion.loading:load_pretrained_ddpm100",
     "diffuseloco": "dmloco_algos.diffusion.loading:load_diffuseloco",
+    "bet": "dmloco_algos.bet.policy:load_bet",
+    "wtw": "dmloco_algos.experts.policy:load_expert:all",
+    "cassi": "dmloco_algos.cassi.policy:load_cassi",
     "dmloco-lang": "dmloco_algos.language.policy:load_dmloco_lang",
 }
 """Policy name -> ``"module:function"`` (``"module:function:argument"`` passes one string), or a
 zero-argument function, returning a policy."""
 
 FILE_LOADERS: dict[str, str] = {
-    ".zip": "dmloco_algos.experts.policy:load_expert_file",
+    ".zip": "dmloco_algos.registry:load_zip_file",
     ".pt": "dmloco_algos.registry:load_checkpoint_file",
 }
 """File suffix -> ``"module:function"`` taking the path: gait-expert checkpoints (SB3 zips that
@@ -43,7 +47,7 @@ they hold (:func:`load_checkpoint_file`)."""
 CHECKPOINT_LOADERS: dict[str, str] = {
     "dmloco-bet-policy": "dmloco_algos.bet.policy:load_bet",
     "dmloco-bet-run": "dmloco_algos.bet.policy:load_bet",
-    "transformer": "dmloco_algos.diffusion.loading:load_transformer_diffuseloco",
+    "transformer": "dmloco_algos.diffusion.loading:load_diffuseloco",
     "diffusion": "dmloco_algos.diffusion.loading:load_pretrained",
 }
 """What a ``.pt`` checkpoint holds -> its loader: BeT (bins drawn from the softmax), a DiffuseLoco
@@ -67,6 +71,21 @@ def checkpoint_contents(path: Path) -> str:
     policy = payload.get("policy", payload)
     network = policy.get("network") if isinstance(policy, dict) else None
     return "transformer" if isinstance(network, dict) and network.get("kind") == "transformer" else "diffusion"
+
+
+ZIP_LOADERS: dict[str, str] = {
+    "ppo": "dmloco_algos.experts.policy:load_expert_file",
+    "cassi": "dmloco_algos.cassi.policy:load_cassi_file",
+}
+"""What trained an expert-kind ``.zip`` (its marker's ``method``) -> its loader: a gait expert or WTW
+(PPO, on the reference controller or not), or CASSI (PPO with latent skills, commanded through its skill map)."""
+
+
+def load_zip_file(path: str | Path) -> Any:
+    """The policy in a ``.zip`` checkpoint, by what trained it (:data:`ZIP_LOADERS`); any other zip is refused."""
+    from dmloco_algos.experts.checkpoint import identify_expert_file
+
+    return _resolve(ZIP_LOADERS[identify_expert_file(path).method])(path)
 
 
 def load_checkpoint_file(path: str | Path) -> Any:

@@ -1,8 +1,12 @@
-"""The paper's gait-transition figure: success per speed, pretrained against finetuned, beside the paper's.
+"""The paper's gait-transition figure: success per speed, pretrained against finetuned and the baselines, beside the paper's.
 
     dmloco evaluate --policy dmloco-pretrained --task transition --episodes 25 --json examples/results/transition_pretrained.json
     dmloco evaluate --policy dmloco --task transition --episodes 25 --json examples/results/transition_dmloco.json
+    dmloco evaluate --policy bet --task transition --episodes 25 --json examples/results/transition_bet.json
+    dmloco evaluate --policy diffuseloco --task transition --episodes 25 --json examples/results/transition_diffuseloco.json
     python examples/reproduce_transitions.py
+
+A policy without a JSON is left out of the figure and the table.
 
 Add ``--seed 1`` runs as ``transition_<policy>_seed1.json``: every seed found is drawn. Writes
 ``examples/results/transitions.png`` and ``transitions.md`` (success, gait accuracy after the switch,
@@ -26,8 +30,13 @@ from dmloco_gym.tasks import TRANSITION_SPEEDS  # noqa: E402
 
 PAPER: dict[str, tuple[float, ...]] = {"pretrained": (0.85, 0.76, 0.63), "finetuned": (1.00, 0.99, 0.91)}
 """The paper's simulated transition success at 0.1, 0.5, 1.0 m/s."""
-POLICIES: dict[str, str] = {"pretrained": "transition_pretrained", "finetuned": "transition_dmloco"}
-"""Figure label -> JSON stem in the results folder."""
+POLICIES: dict[str, str] = {
+    "pretrained": "transition_pretrained",
+    "finetuned": "transition_dmloco",
+    "BeT": "transition_bet",
+    "DiffuseLoco": "transition_diffuseloco",
+}
+"""Figure label -> JSON stem in the results folder (``<stem>.json`` is seed 0, ``<stem>_seed<N>.json`` seed N)."""
 QUICK_FALL_S: float = 1.5
 """A fall within this many seconds of the switch counts as caused by the transition."""
 
@@ -42,7 +51,7 @@ def load_runs(results: Path) -> dict[str, dict[int, dict]]:
     """label -> seed -> transition JSON, for the files that exist."""
     runs: dict[str, dict[int, dict]] = {}
     for label, stem in POLICIES.items():
-        for path in sorted(results.glob(f"{stem}*.json")):
+        for path in sorted([*results.glob(f"{stem}.json"), *results.glob(f"{stem}_seed*.json")]):
             data = json.loads(path.read_text())
             runs.setdefault(label, {})[int(data.get("seed", 0))] = data
     return runs
@@ -59,7 +68,7 @@ def quick_falls(data: dict, speed: float) -> int:
 
 
 def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
-    figure, axis = plt.subplots(figsize=(7, 3.8))
+    figure, axis = plt.subplots(figsize=(9, 4))
     speeds = [str(s) for s in TRANSITION_SPEEDS]
     x = np.arange(len(speeds))
     bars = [(f"paper {label}", PAPER[label], {}) for label in PAPER]

@@ -125,3 +125,14 @@ def test_training_resumes_bit_for_bit_and_the_file_loads_for_evaluation(tmp_path
     assert batch_policy.history_length == 3 and not batch_policy.deterministic
     with pytest.raises(ValueError, match="resume: .* was trained with n_bins=4, not 6"):
         train_bet(_tiny_train_config(n_bins=6), tmp_path / "whole", resume=True, progress=False)
+
+
+def test_the_named_policy_bet_loads_the_shipped_file_or_names_the_command_that_makes_it(tmp_path, monkeypatch):
+    from dmloco_algos.bet import policy as policy_module
+
+    monkeypatch.setattr(policy_module, "BET_PATH", tmp_path / "absent.pt")
+    with pytest.raises(FileNotFoundError, match="dmloco pretrain-bet .*--ship"):
+        load_policy("bet")
+    path = tiny_bet_policy().save_checkpoint(tmp_path / "bet.pt")
+    monkeypatch.setattr(policy_module, "BET_PATH", path)
+    assert load_policy("bet").history_length == 3

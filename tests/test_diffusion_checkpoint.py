@@ -12,6 +12,7 @@ from dmloco_algos.diffusion import (
     SamplerConfig,
     load_diffuseloco,
     load_pretrained,
+    load_pretrained_ddpm100,
 )
 from dmloco_algos.diffusion import checkpoint as checkpoint_module
 from dmloco_algos.diffusion import loading as loading_module
@@ -101,13 +102,16 @@ def test_the_shipped_policy_is_a_version_1_file_that_loads():
 
 def test_named_loaders_pick_their_samplers_and_name_the_missing_command(tmp_path, monkeypatch):
     monkeypatch.setattr(loading_module, "PRETRAINED_PATH", tmp_path / "absent.pt")
-    for loader in (load_pretrained, load_diffuseloco):
-        with pytest.raises(FileNotFoundError, match="dmloco pretrain"):
+    monkeypatch.setattr(loading_module, "DIFFUSELOCO_PATH", tmp_path / "absent_transformer.pt")
+    for loader in (load_pretrained, load_pretrained_ddpm100):
+        with pytest.raises(FileNotFoundError, match="dmloco pretrain --dataset"):
             loader()
+    with pytest.raises(FileNotFoundError, match="dmloco pretrain --model transformer"):
+        load_diffuseloco()
     path = tiny_policy().save_checkpoint(tmp_path / "policy.pt")
-    dmloco, diffuseloco = load_pretrained(path), load_diffuseloco(path)
+    dmloco, ddpm100 = load_pretrained(path), load_pretrained_ddpm100(path)
     assert dmloco.policy.sampler == SamplerConfig("ddim", 5, 0.0) and dmloco.deterministic
-    assert diffuseloco.policy.sampler == SamplerConfig("ddpm", 100, 0.0) and not diffuseloco.deterministic
+    assert ddpm100.policy.sampler == SamplerConfig("ddpm", 100, 0.0) and not ddpm100.deterministic
     assert dmloco.history_length == 4 and dmloco.privileged_obs is False
     from dmloco_algos.registry import load_policy
 

@@ -33,10 +33,12 @@ KILLED_RUN = textwrap.dedent(
     import dmloco_gym  # registers the envs
     import dmloco_algos.experts.resume as resume
     from dmloco_algos.common.sb3 import SB3VecEnv
-    from dmloco_algos.experts.config import ExpertConfig
+    import importlib
     from dmloco_algos.experts.training import train_expert
 
     run_dir, where, count, config = sys.argv[1], sys.argv[2], int(sys.argv[3]), json.loads(sys.argv[4])
+    module, name = sys.argv[5].split(":")
+    config_class = getattr(importlib.import_module(module), name)
     calls = [0]
 
     def killing(original):
@@ -51,7 +53,7 @@ KILLED_RUN = textwrap.dedent(
         SB3VecEnv.step_wait = killing(SB3VecEnv.step_wait)
     else:  # the count-th commit of a checkpoint: its files are written, state.json is not
         resume._write_durable_json = killing(resume._write_durable_json)
-    train_expert(ExpertConfig(**config), run_dir, progress=False)
+    train_expert(config_class(**config), run_dir, progress=False)
     """
 )
 
@@ -60,7 +62,13 @@ def kill_run(run_dir, where, count, config=TINY):
     """Run ``train_expert`` in a subprocess that SIGKILLs itself at the ``count``-th step or commit."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     result = subprocess.run(
-        [sys.executable, "-c", KILLED_RUN, str(run_dir), where, str(count), json.dumps(asdict(config))],
+        [
+            sys.executable,
+            "-c",
+            KILLED_RUN,
+            *(str(run_dir), where, str(count), json.dumps(asdict(config))),
+            f"{type(config).__module__}:{type(config).__qualname__}",
+        ],
         env=env,
         capture_output=True,
         text=True,

@@ -38,6 +38,8 @@ from dmloco_algos.bet.binning import ActionBins
 from dmloco_algos.bet.config import BetConfig
 from dmloco_algos.bet.loss import BetLoss, bet_loss
 from dmloco_algos.bet.network import BetGPT
+from dmloco_algos.common.assets import ASSETS_DIR
+from dmloco_algos.common.manifest import require_policy_file
 from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
 from dmloco_algos.diffusion.checkpoint import ObservationLayout, check_layout, layout_of_spaces
 from dmloco_algos.diffusion.normalizer import PolicyNormalizer
@@ -204,11 +206,18 @@ def read_bet_payload(path: str | Path) -> dict[str, Any]:
     return payload
 
 
-def load_bet(path: str | Path, deterministic: bool = False, seed: int = 0) -> DiffusionBatchPolicy:
-    """A BeT checkpoint as a batched policy for ``dmloco evaluate``: bins drawn from the softmax
-    as BeT samples them (seeded: runs repeat); ``deterministic``: the most likely bin."""
+BET_PATH: Path = ASSETS_DIR / "bet.pt"
+"""Where the trained BeT policy ships: the named policy ``bet``."""
+BET_COMMAND: str = "dmloco pretrain-bet --dataset dmloco/aliengo-multigait-expert-v0 --run-dir runs/bet --ship {path}"
+"""How the BeT policy file is made (``{path}``: where it ships)."""
+
+
+def load_bet(path: str | Path | None = None, deterministic: bool = False, seed: int = 0) -> DiffusionBatchPolicy:
+    """A BeT checkpoint (default: the shipped ``bet``) as a batched policy for ``dmloco evaluate``: bins
+    drawn from the softmax as BeT samples them (seeded: runs repeat); ``deterministic``: the most likely bin."""
     from dmloco_algos.diffusion.loading import env_frame_layout
 
+    path = require_policy_file(path if path is not None else BET_PATH, BET_COMMAND.format(path=path or BET_PATH))
     policy = BetPolicy.load_checkpoint(path)
     check_layout(policy.layout, env_frame_layout(), subject=f"{path} was trained for", source="the DMLoco envs give")
     return DiffusionBatchPolicy(policy, deterministic=deterministic, seed=seed)

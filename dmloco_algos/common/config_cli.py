@@ -34,10 +34,18 @@ def flag_name(field_name: str) -> str:
 
 
 def param_docs(config_class: type) -> dict[str, str]:
-    """Field name -> its ``:param name:`` text in the class docstring (continuation lines joined)."""
+    """Field name -> its ``:param name:`` text in the class docstring (continuation lines joined); a
+    field a subclass does not document takes its base class's text."""
+    docs: dict[str, str] = {}
+    for base in reversed(config_class.__mro__):
+        docs.update(_own_param_docs(base))
+    return docs
+
+
+def _own_param_docs(config_class: type) -> dict[str, str]:
     docs: dict[str, str] = {}
     current: str | None = None
-    for line in (config_class.__doc__ or "").splitlines():
+    for line in (vars(config_class).get("__doc__") or "").splitlines():
         match = _PARAM.match(line)
         if match:
             current = match.group(1)

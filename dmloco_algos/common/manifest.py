@@ -150,6 +150,19 @@ def verify_if_shipped(path: str | Path, manifest: str | Path | None = None) -> d
     )
 
 
+def require_policy_file(path: str | Path, make: str) -> Path:
+    """``path``, checked against its manifest entry when it is a shipped file (:func:`verify_if_shipped`).
+
+    :param make: the command that writes the file, named in the error when it is missing.
+    :raises FileNotFoundError: no file at ``path``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no policy at {path}; train and ship one with `{make}`")
+    verify_if_shipped(path)  # a file in dmloco_algos/assets must match its manifest entry
+    return path
+
+
 def record_artifact(
     name: str,
     path: str | Path,

@@ -6,9 +6,10 @@ conditional UNet), ``normalizer``, ``schedulers`` (diffusers DDPM / DDIM), ``pol
 evaluation adapter with open-loop chunks), ``checkpoint`` (the versioned format), ``data``
 (training windows), ``pretrain`` (the offline loop), ``experiments`` (helpers of the examples).
 
-``load_pretrained`` (DDIM 5 steps, the DMLoco policy) and ``load_diffuseloco`` (the same
-offline recipe sampled with DDPM 100, the DiffuseLoco baseline) are the zero-argument loaders
-of ``dmloco_algos.registry``; ``cli.register`` adds ``dmloco pretrain``.
+``load_pretrained`` (DDIM 5 steps, the DMLoco policy), ``load_diffuseloco`` (the DiffuseLoco
+baseline: its causal-transformer denoiser, DDPM 10) and ``load_pretrained_ddpm100`` (DMLoco's
+checkpoint sampled with DDPM 100, an ablation) are zero-argument loaders of
+``dmloco_algos.registry``; ``cli.register`` adds ``dmloco pretrain``.
 
 Names are imported on first use (torch and diffusers take seconds to import; the ``dmloco``
 CLI and the policy registry should not pay for them until a diffusion policy is used). The
@@ -38,6 +39,7 @@ _EXPORTS: dict[str, str] = {
     "PRETRAINED_PATH": "loading",
     "DiffusionPolicy": "policy",
     "load_diffuseloco": "loading",
+    "load_pretrained_ddpm100": "loading",
     "load_pretrained": "loading",
 }
 

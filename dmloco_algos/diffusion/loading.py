@@ -1,11 +1,12 @@
-"""The shipped diffusion policies as batched policies: ``dmloco-pretrained`` (DDIM-5) and ``diffuseloco`` (DDPM-100)."""
+"""The shipped diffusion policies as batched policies: ``dmloco-pretrained`` (DDIM-5), ``dmloco`` (finetuned),
+``diffuseloco`` (the causal-transformer baseline, DDPM-10) and ``dmloco-pretrained-ddpm100`` (the sampling ablation)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from dmloco_algos.common.assets import ASSETS_DIR
-from dmloco_algos.common.manifest import verify_if_shipped
+from dmloco_algos.common.manifest import require_policy_file
 from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
 from dmloco_algos.diffusion.checkpoint import check_layout
 from dmloco_algos.diffusion.config import PRETRAINED_DATASET, SamplerConfig
@@ -18,20 +19,23 @@ FINETUNED_PATH: Path = ASSETS_DIR / "dmloco_finetuned.pt"
 
 
 def _load_shipped(
-    path: Path | None, sampler: SamplerConfig, deterministic: bool, default: Path | None = None
+    path: Path | None, sampler: SamplerConfig, deterministic: bool, default: Path, make: str
 ) -> DiffusionBatchPolicy:
-    path = Path(path) if path is not None else (default or PRETRAINED_PATH)
-    if not path.exists():
-        make = (
-            f"dmloco finetune --ship {path}"
-            if path.name == FINETUNED_PATH.name
-            else f"dmloco pretrain --dataset {PRETRAINED_DATASET} --run-dir runs/pretrain --ship {path}"
-        )
-        raise FileNotFoundError(f"no diffusion policy at {path}; train and ship one with `{make}`")
-    verify_if_shipped(path)  # a file in dmloco_algos/assets must match its manifest entry
+    path = require_policy_file(Path(path) if path is not None else default, make.format(path=path or default))
     policy = DiffusionPolicy.load_checkpoint(path)
     check_layout(policy.layout, env_frame_layout(), subject=f"{path} was trained for", source="the DMLoco envs give")
     return DiffusionBatchPolicy(policy.set_sampler(sampler), deterministic=deterministic)
+
+
+PRETRAIN_COMMAND: str = f"dmloco pretrain --dataset {PRETRAINED_DATASET} --run-dir runs/pretrain --ship {{path}}"
+"""How a UNet policy file is made (``{path}``: where it ships)."""
+FINETUNE_COMMAND: str = "dmloco finetune --ship {path}"
+"""How the finetuned policy file is made."""
+DIFFUSELOCO_COMMAND: str = (
+    "dmloco pretrain --model transformer --action-horizon 8 --action-steps 4 --batch-size 256 "
+    "--dataset dmloco/aliengo-multigait-expert-v0 --run-dir runs/diffuseloco --ship {path}"
+)
+"""How the DiffuseLoco policy file is made."""
 
 
 def env_frame_layout() -> dict[str, int]:
@@ -52,18 +56,16 @@ def env_frame_layout() -> dict[str, int]:
 
 def load_pretrained(path: str | Path | None = None) -> DiffusionBatchPolicy:
     """DMLoco's pretrained policy (the shipped checkpoint), DDIM 5 steps, eta = 0, fixed noise."""
-    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), deterministic=True)
+    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), True, PRETRAINED_PATH, PRETRAIN_COMMAND)
 
 
-def load_diffuseloco(path: str | Path | None = None) -> DiffusionBatchPolicy:
-    """The DiffuseLoco baseline: the same offline recipe (data, network, noise schedule, the same
-    pretrained checkpoint), sampled as DiffuseLoco does, with DDPM over all 100 steps and fresh
-    noise every call (seeded, so runs repeat).
+def load_pretrained_ddpm100(path: str | Path | None = None) -> DiffusionBatchPolicy:
+    """A sampling ablation (``dmloco-pretrained-ddpm100``): DMLoco's pretrained UNet checkpoint sampled
+    with DDPM over all 100 training steps and fresh noise every call (seeded, so runs repeat).
 
-    We use the 1-D conditional UNet backbone here, not the original's causal transformer: the
-    comparison isolates the sampler.
+    It isolates the sampler; the DiffuseLoco baseline with its own denoiser is :func:`load_diffuseloco`.
     """
-    return _load_shipped(path, SamplerConfig("ddpm", 100, 0.0), deterministic=False)
+    return _load_shipped(path, SamplerConfig("ddpm", 100, 0.0), False, PRETRAINED_PATH, PRETRAIN_COMMAND)
 
 
 DIFFUSELOCO_PATH: Path = ASSETS_DIR / "diffuseloco.pt"
@@ -72,13 +74,13 @@ DIFFUSELOCO_SAMPLER: SamplerConfig = SamplerConfig("ddpm", 10, 0.0)
 """DiffuseLoco's sampling: DDPM over 10 of the training schedule's steps, fresh (seeded) noise."""
 
 
-def load_transformer_diffuseloco(path: str | Path | None = None) -> DiffusionBatchPolicy:
-    """DiffuseLoco with its own denoiser: a causal-transformer checkpoint (``network.kind = "transformer"``),
+def load_diffuseloco(path: str | Path | None = None) -> DiffusionBatchPolicy:
+    """DiffuseLoco (``diffuseloco``) with its own denoiser: a causal-transformer checkpoint (``network.kind = "transformer"``),
     sampled with DDPM-10 and fresh noise, its chunks played for the ``action_steps`` it was trained
     with (receding horizon). ``dmloco evaluate --policy PATH.pt`` uses this for a transformer checkpoint."""
-    return _load_shipped(path, DIFFUSELOCO_SAMPLER, deterministic=False, default=DIFFUSELOCO_PATH)
+    return _load_shipped(path, DIFFUSELOCO_SAMPLER, False, DIFFUSELOCO_PATH, DIFFUSELOCO_COMMAND)
 
 
 def load_finetuned(path: str | Path | None = None) -> DiffusionBatchPolicy:
     """DMLoco's DPPO-finetuned policy (``dmloco``), DDIM 5 steps, eta = 0, fixed noise: the grid and network it was finetuned with."""
-    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), deterministic=True, default=FINETUNED_PATH)
+    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), True, FINETUNED_PATH, FINETUNE_COMMAND)

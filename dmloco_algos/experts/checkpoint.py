@@ -3,7 +3,12 @@
 An expert checkpoint is an SB3 PPO zip (``PPO.load`` reads it as usual and ignores the extra
 member) that says what it is::
 
-    dmloco.json   {"kind": "dmloco-gait-expert", "format_version": 1, "gait": "trot", "residual_scale": 0.5}
+    dmloco.json   {"kind": "dmloco-gait-expert", "format_version": 1, "gait": "trot", "residual_scale": 0.5,
+                   "reference": true}
+
+(``gait`` is ``"all"`` for the gait-conditioned WTW policy and for CASSI, whose ``method`` is
+``"cassi"``; ``reference`` and ``method`` are absent from files written before them, and then
+true and ``"ppo"``.)
 
 :func:`save_expert_checkpoint` writes it at every checkpoint. Files older than the marker are
 recognised two other ways: a shipped expert (or a copy of one) by its sha256 in the artifact
@@ -39,11 +44,15 @@ class ExpertIdentity:
     :param gait: the gait the residual was trained for.
     :param residual_scale: the residual's share of the action range it was trained with.
     :param source: ``"dmloco.json"``, ``"manifest entry 'expert-trot'"`` or the ``state.json`` path.
+    :param reference: whether the PPO output is a residual on the reference controller.
+    :param method: ``"ppo"`` (a gait expert, WTW) or ``"cassi"`` (a skill-conditioned CASSI policy).
     """
 
     gait: str
     residual_scale: float
     source: str
+    reference: bool = True
+    method: str = "ppo"
 
 
 def marker(config: ExpertConfig) -> dict[str, Any]:
@@ -53,6 +62,8 @@ def marker(config: ExpertConfig) -> dict[str, Any]:
         "format_version": MARKER_FORMAT_VERSION,
         "gait": config.gait,
         "residual_scale": float(config.residual_scale),
+        "reference": bool(config.reference),
+        "method": config.method,
     }
 
 
@@ -94,7 +105,8 @@ def _from_run_state(path: Path) -> ExpertIdentity | None:
     config = json.loads(state_path.read_text()).get("config", {})
     if "gait" not in config or "residual_scale" not in config:
         return None
-    return ExpertIdentity(config["gait"], float(config["residual_scale"]), str(state_path))
+    reference, method = bool(config.get("reference", True)), "cassi" if "skills" in config else "ppo"
+    return ExpertIdentity(config["gait"], float(config["residual_scale"]), str(state_path), reference, method)
 
 
 def identify_expert_file(path: str | Path) -> ExpertIdentity:
@@ -110,10 +122,12 @@ def identify_expert_file(path: str | Path) -> ExpertIdentity:
         raise FileNotFoundError(f"no expert at {path}; train one with `dmloco train-expert`")
     data = read_marker(path)
     if data is not None:
-        return ExpertIdentity(data["gait"], float(data["residual_scale"]), MARKER_NAME)
+        reference, method = bool(data.get("reference", True)), data.get("method", "ppo")
+        return ExpertIdentity(data["gait"], float(data["residual_scale"]), MARKER_NAME, reference, method)
     entry = find_by_sha256(file_sha256(path), kind=EXPERT_KIND)
     if entry is not None:
-        return ExpertIdentity(entry["gait"], float(entry["residual_scale"]), f"manifest entry {entry['name']!r}")
+        source = f"manifest entry {entry['name']!r}"
+        return ExpertIdentity(entry["gait"], float(entry["residual_scale"]), source, bool(entry.get("reference", True)))
     identity = _from_run_state(path)
     if identity is not None:
         return identity

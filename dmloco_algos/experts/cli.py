@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from dmloco_algos.common.config_cli import add_config_arguments, config_from_args
+from dmloco_algos.experts.config import ALL_GAITS
 from dmloco_gym.gaits import GAITS
 
 DEFAULT_RUNS = Path("runs/experts")
@@ -18,7 +19,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from dmloco_algos.experts.config import ExpertConfig
 
     train = subparsers.add_parser("train-expert", help="train a gait expert with PPO (checkpointed, resumable)")
-    train.add_argument("--gait", required=True, choices=GAITS, help="the gait to train")
+    train.add_argument(
+        "--gait",
+        required=True,
+        choices=[*GAITS, ALL_GAITS],
+        help='the gait to train ("all": one gait-conditioned WTW policy)',
+    )
     train.add_argument("--run-dir", type=Path, help="where checkpoints and logs go (default runs/experts/GAIT)")
     train.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -33,7 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.set_defaults(run=run_train_expert)
 
     ship = subparsers.add_parser("ship-expert", help="copy a trained run into the package with its manifest entry")
-    ship.add_argument("--gait", required=True, choices=GAITS, help="the gait whose run to ship")
+    ship.add_argument(
+        "--gait", required=True, choices=[*GAITS, ALL_GAITS], help='the gait whose run to ship ("all": wtw)'
+    )
     ship.add_argument("--run-dir", type=Path, help="the run to ship (default runs/experts/GAIT)")
     ship.add_argument("--evaluation", type=Path, help="evaluation JSON to record in the manifest")
     ship.set_defaults(run=run_ship_expert)

@@ -4,16 +4,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from dmloco_gym.gaits import gait_index
+
+ALL_GAITS: str = "all"
+"""``gait`` of the Walk-These-Ways-style policy: one PPO policy for all four gaits, commanded by the goal's
+gait and trained on in-episode gait switches (shipped as the named policy ``wtw``)."""
 
 
 @dataclass
 class ExpertConfig:
     """Hyperparameters of one gait expert's PPO run (CleanRL-style: one field, one meaning).
 
-    :param gait: trot, bound, pace or pronk.
+    :param gait: trot, bound, pace or pronk; or ``"all"`` (:data:`ALL_GAITS`): one gait-conditioned
+        policy (WTW) on the multi-gait task with in-episode switches.
     :param timesteps: total environment steps to train for.
     :param num_envs: robots simulated together.
     :param n_steps: rollout length per robot per PPO update (batch = num_envs * n_steps).
@@ -30,6 +35,11 @@ class ExpertConfig:
     :param checkpoint_every: environment steps between atomic checkpoints.
     :param seed: seeds PPO and the envs.
     :param reward_scales: overrides of the gait reward's scales (see ``dmloco_gym.rewards``).
+    :param reference: add the PPO output, as a residual, to the reference controller's joint targets
+        (``False``: PPO's action is the joint target itself, as in the original WTW).
+    :param switch_share: with ``gait="all"``, the share of episodes that walk forward and switch gait
+        once or twice (``dmloco_gym.tasks.TransitionMixTask``); the others are velocity-protocol
+        episodes of one random gait.
     """
 
     gait: str = "trot"
@@ -49,9 +59,18 @@ class ExpertConfig:
     checkpoint_every: int = 500_000
     seed: int = 0
     reward_scales: dict[str, float] = field(default_factory=dict)
+    reference: bool = True
+    switch_share: float = 0.5
+
+    method: ClassVar[str] = "ppo"
+    """What trains the policy, recorded in its checkpoint's marker (``"cassi"`` for :class:`CassiConfig`)."""
 
     def __post_init__(self) -> None:
-        gait_index(self.gait)
+        if self.gait != ALL_GAITS:
+            gait_index(self.gait)
+        if not isinstance(self.reference, bool):
+            raise ValueError(f"reference={self.reference!r} must be True or False")
+        _check_range("switch_share", self.switch_share, 0.0, 1.0)
         for name in ("timesteps", "num_envs", "n_steps", "n_epochs", "checkpoint_every"):
             _check_int(name, getattr(self, name), low=1)
         _check_int("batch_size", self.batch_size, low=2)  # SB3's PPO normalizes advantages per minibatch
@@ -65,6 +84,11 @@ class ExpertConfig:
         _check_range("log_std_init", self.log_std_init, -math.inf, math.inf)
         if not self.net_arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} must be a non-empty list of layer sizes >= 1")
+
+    def wrap_training_env(self, venv: Any) -> Any:
+        """The SB3 env PPO trains in, from the env stack ``venv`` (the reward-normalizing and monitoring
+        layers go on top). An expert trains in it as it is; a subclass adds its layer (CASSI)."""
+        return venv
 
 
 def _check_int(name: str, value: Any, low: int) -> None:

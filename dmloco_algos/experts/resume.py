@@ -284,8 +284,9 @@ def check_resumable(saved: dict[str, Any], config: ExpertConfig, source: str) ->
     :param source: what ``saved`` comes from, for the message.
     :raises ValueError: naming each changed field, its flag and both values.
     """
-    known = {key: value for key, value in saved.items() if key in ExpertConfig.__dataclass_fields__}
-    before, now = asdict(ExpertConfig(**known)), asdict(config)
+    kind = type(config)  # ExpertConfig, or a subclass with fields of its own (CassiConfig)
+    known = {key: value for key, value in saved.items() if key in kind.__dataclass_fields__}
+    before, now = asdict(kind(**known)), asdict(config)
     changed = [name for name in now if name not in RESUMABLE_CHANGES and before[name] != now[name]]
     if changed:
         listed = ", ".join(

@@ -13,7 +13,7 @@ from dmloco_algos.common.assets import ASSETS_DIR
 from dmloco_algos.common.config_cli import config_flags
 from dmloco_algos.common.manifest import artifact_entry, record_artifact, verify_artifact
 from dmloco_algos.experts.checkpoint import EXPERT_KIND, identify_expert_file
-from dmloco_algos.experts.config import ExpertConfig
+from dmloco_algos.experts.config import ALL_GAITS, ExpertConfig
 from dmloco_gym.io import atomic_write
 
 ASSETS: Path = ASSETS_DIR / "experts"
@@ -21,13 +21,13 @@ ASSETS: Path = ASSETS_DIR / "experts"
 
 
 def artifact_name(gait: str) -> str:
-    """The manifest (and registry) name of a gait's expert: ``expert-<gait>``."""
-    return f"expert-{gait}"
+    """The manifest (and registry) name of a gait's expert: ``expert-<gait>``; ``wtw`` for ``gait="all"``."""
+    return "wtw" if gait == ALL_GAITS else f"expert-{gait}"
 
 
 def expert_path(gait: str) -> Path:
-    """Where the shipped expert of ``gait`` lives."""
-    return ASSETS / f"{gait}.zip"
+    """Where the shipped expert of ``gait`` lives (``wtw.zip`` for ``gait="all"``)."""
+    return ASSETS / ("wtw.zip" if gait == ALL_GAITS else f"{gait}.zip")
 
 
 def train_command(config: dict[str, Any]) -> str:
@@ -49,7 +49,7 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
     """
     run_dir = Path(run_dir)
     state = json.loads((run_dir / "state.json").read_text())
-    model, reward_stats = _shippable(run_dir, state)
+    model, reward_stats = shippable_model(run_dir, state)
     identity = identify_expert_file(model)
     if identity.gait != gait:
         raise ValueError(f"{model} is a {identity.gait} expert ({identity.source}), not {gait}")
@@ -67,6 +67,7 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
         ship_command=f"dmloco ship-expert --gait {gait}",
         gait=gait,
         residual_scale=state["config"]["residual_scale"],
+        reference=state["config"].get("reference", True),
         config=state["config"],
         reward_stats=reward_stats,
         evaluation=evaluation or previous.get("evaluation"),
@@ -75,7 +76,7 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
     return target
 
 
-def _shippable(run_dir: Path, state: dict[str, Any]) -> tuple[Path, dict[str, float]]:
+def shippable_model(run_dir: Path, state: dict[str, Any]) -> tuple[Path, dict[str, float]]:
     """The model file of a run's committed checkpoint and its reward statistics (mean, var, count)."""
     if "checkpoint" not in state:  # the layout before exact resume
         return run_dir / "checkpoint.zip", json.loads((run_dir / "vecnormalize.json").read_text())

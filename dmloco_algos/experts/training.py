@@ -12,7 +12,7 @@ import gymnasium as gym
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.callbacks import BaseCallback
 
-from dmloco_algos.experts.config import ExpertConfig
+from dmloco_algos.experts.config import ALL_GAITS, ExpertConfig
 from dmloco_algos.experts.residual import ResidualActionWrapper
 from dmloco_algos.experts.resume import (
     LATEST_MODEL,
@@ -28,6 +28,7 @@ from dmloco_algos.experts.resume import (
 )
 from dmloco_algos.experts.shipping import artifact_name, shipped_start
 from dmloco_gym.registration import env_id
+from dmloco_gym.tasks import TransitionMixTask
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
@@ -45,19 +46,28 @@ def make_training_env(config: ExpertConfig, normalization: str | Path | None = N
     from dmloco_algos.common.sb3 import SB3VecEnv
 
     env = gym.make_vec(
-        env_id(config.gait),
+        env_id("multigait" if config.gait == ALL_GAITS else config.gait),
         num_envs=config.num_envs,
         vectorization_mode="vector_entry_point",
         autoreset_mode=AutoresetMode.SAME_STEP,
         privileged_obs=True,
         reward="gait",
         reward_scales=config.reward_scales or None,
+        **({"task": wtw_task(config)} if config.gait == ALL_GAITS else {}),
     )
     env.reset(seed=config.seed)
-    vec = VecMonitor(SB3VecEnv(ResidualActionWrapper(env, config.residual_scale)))
+    vec = SB3VecEnv(ResidualActionWrapper(env, config.residual_scale) if config.reference else env)
+    vec = VecMonitor(config.wrap_training_env(vec))
     if normalization is not None:
         return VecNormalize.load(str(normalization), vec)
     return VecNormalize(vec, norm_obs=False, norm_reward=True, gamma=config.gamma)
+
+
+def wtw_task(config: ExpertConfig) -> TransitionMixTask:
+    """The goals the gait-conditioned (WTW) policy trains on: ``1 - switch_share`` of the episodes are the
+    velocity protocol in one random gait (the paper's command ranges); the others walk forward at 0.1-1.0 m/s
+    and switch gait once (at 1-2 s) or twice, as the transition protocol asks of it."""
+    return TransitionMixTask(velocity_share=1.0 - config.switch_share, speed_range=(0.1, 1.0))
 
 
 def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> Path:
@@ -101,7 +111,7 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
             total_timesteps=remaining,
             callback=RolloutCheckpoints(save, config.checkpoint_every),
             reset_num_timesteps=not resume,
-            tb_log_name=f"expert_{config.gait}",
+            tb_log_name=f"expert_{config.gait}" if config.method == "ppo" else config.method,
             progress_bar=progress,
         )
     save()
@@ -175,7 +185,7 @@ def _from_shipped(config: ExpertConfig, run_dir: Path) -> _Start:
     reward statistics, fresh envs (the package has no env or generator state)."""
     from stable_baselines3 import PPO
 
-    start = shipped_start(config.gait)
+    start = shipped_start(config.gait) if config.method == "ppo" else None
     if start is None:
         raise FileNotFoundError(f"--resume: no checkpoint at {run_dir / 'state.json'}; start without --resume")
     path, entry = start
