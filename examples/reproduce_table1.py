@@ -68,8 +68,8 @@ METHODS: tuple[Method, ...] = (
         "diffuseloco",
         paper=_paper((100, 98, 99, 98, 98.75), (0.15, 0.16, 0.16, 0.36, 0.21)),
     ),
-    Method("wtw", "WTW", "", paper=_paper((100, 100, 100, 100, 100), (0.14, 0.11, 0.16, 0.27, 0.17))),
-    Method("cassi", "Cassi", "", paper=_paper((100, 100, 98, 99, 99.25), (0.14, 0.13, 0.18, 0.38, 0.21))),
+    Method("wtw", "WTW", "wtw", paper=_paper((100, 100, 100, 100, 100), (0.14, 0.11, 0.16, 0.27, 0.17))),
+    Method("cassi", "Cassi", "cassi", paper=_paper((100, 100, 98, 99, 99.25), (0.14, 0.13, 0.18, 0.38, 0.21))),
     Method(
         "dmloco",
         "DMLoco",
@@ -181,8 +181,9 @@ def markdown(table: dict, methods: Sequence[Method] = METHODS) -> str:
             notes.append(
                 f"{m.title}: seeds {', '.join(map(str, entry['seeds']))}, {', '.join(map(str, entry['episodes']))} episodes per gait"
             )
-        elif not m.policy:
-            notes.append(f"{m.title}: {NOT_RUN} (no implementation in this project)")
+        else:
+            reason = "no implementation in this project" if not m.policy else f"`--run {m.key}` after training it"
+            notes.append(f"{m.title}: {NOT_RUN} ({reason})")
     return "\n".join(lines) + "\n\nOurs: seed 0 / seed 1. " + "; ".join(notes) + ".\n"
 
 

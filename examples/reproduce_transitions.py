@@ -4,6 +4,8 @@
     dmloco evaluate --policy dmloco --task transition --episodes 25 --json examples/results/transition_dmloco.json
     dmloco evaluate --policy bet --task transition --episodes 25 --json examples/results/transition_bet.json
     dmloco evaluate --policy diffuseloco --task transition --episodes 25 --json examples/results/transition_diffuseloco.json
+    dmloco evaluate --policy wtw --task transition --episodes 25 --json examples/results/transition_wtw.json
+    dmloco evaluate --policy cassi --task transition --episodes 25 --json examples/results/transition_cassi.json
     python examples/reproduce_transitions.py
 
 A policy without a JSON is left out of the figure and the table.
@@ -35,6 +37,8 @@ POLICIES: dict[str, str] = {
     "finetuned": "transition_dmloco",
     "BeT": "transition_bet",
     "DiffuseLoco": "transition_diffuseloco",
+    "WTW": "transition_wtw",
+    "Cassi": "transition_cassi",
 }
 """Figure label -> JSON stem in the results folder (``<stem>.json`` is seed 0, ``<stem>_seed<N>.json`` seed N)."""
 QUICK_FALL_S: float = 1.5

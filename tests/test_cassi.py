@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from test_experts_resume import TINY, assert_same_run, kill_run
+from test_experts_resume import TINY, whole_and_resumed
 
 from dmloco_algos.cassi.config import CassiConfig
 from dmloco_algos.cassi.discriminators import SkillEnsemble, StyleDiscriminator, gradient_penalty, style_reward
@@ -14,7 +14,7 @@ from dmloco_algos.cassi.motions import FEATURE_SIZE, ExpertMotions, episode_wind
 from dmloco_algos.cassi.policy import CassiPolicy, skill_map
 from dmloco_algos.cassi.wrapper import cassi_observation
 from dmloco_algos.experts.checkpoint import identify_expert_file
-from dmloco_algos.experts.resume import LATEST_MODEL, read_state
+from dmloco_algos.experts.resume import LATEST_MODEL
 from dmloco_algos.experts.training import make_training_env, train_expert
 from dmloco_algos.registry import load_policy
 from dmloco_gym.gaits import GAITS, make_goals
@@ -122,13 +122,7 @@ def test_skills_are_drawn_per_episode_and_redrawn_when_one_ends():
 
 
 def test_a_tiny_cassi_run_resumes_exactly_after_sigkill_and_loads_with_its_map(tmp_path):
-    whole = tmp_path / "whole"
-    train_expert(CASSI_TINY, whole, progress=False)
-    killed = tmp_path / "killed"
-    kill_run(killed, "step", 4 * CASSI_TINY.n_steps + 3, CASSI_TINY)
-    assert read_state(killed)["timesteps"] == 128
-    train_expert(CASSI_TINY, killed, resume=True, progress=False)
-    assert_same_run(whole, killed)
+    whole = whole_and_resumed(CASSI_TINY, tmp_path)
     assert identify_expert_file(whole / LATEST_MODEL).method == "cassi"
     with pytest.raises(ValueError, match=r"resume: .*skills=6 \(--skills; run: 4\)"):
         train_expert(replace(CASSI_TINY, skills=6, timesteps=640), whole, resume=True, progress=False)

@@ -106,6 +106,18 @@ def assert_same_run(a, b):
     assert stats[0] == stats[1]
 
 
+def whole_and_resumed(config, tmp_path):
+    """Train ``config`` whole, and again killed mid-rollout 4 and resumed; assert both are the same run.
+    Returns the whole run's directory."""
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    train_expert(config, whole, progress=False)
+    kill_run(killed, "step", 4 * config.n_steps + 3, config)
+    assert read_state(killed)["timesteps"] == 128
+    train_expert(config, killed, resume=True, progress=False)
+    assert_same_run(whole, killed)
+    return whole
+
+
 @pytest.mark.parametrize(
     ("where", "count", "committed"),
     [

@@ -61,5 +61,5 @@ def test_a_result_of_another_protocol_is_refused(table1, tmp_path):
 
 
 def test_run_refuses_a_method_without_an_implementation(table1, tmp_path):
-    with pytest.raises(SystemExit, match="WTW has no implementation"):
-        table1.main(["--results", str(tmp_path), "--run", "wtw"])
+    with pytest.raises(SystemExit, match="X has no implementation"):
+        table1.run_method(table1.Method("x", "X", ""), tmp_path, None, [0], 1)

@@ -9,12 +9,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_experts_resume import TINY, assert_same_run, kill_run
+from test_experts_resume import TINY, whole_and_resumed
 
 from dmloco_algos.experts.checkpoint import identify_expert_file
 from dmloco_algos.experts.config import ALL_GAITS, ExpertConfig
 from dmloco_algos.experts.policy import ExpertPolicy
-from dmloco_algos.experts.resume import LATEST_MODEL, read_state
+from dmloco_algos.experts.resume import LATEST_MODEL
 from dmloco_algos.experts.shipping import artifact_name, expert_path
 from dmloco_algos.experts.training import train_expert, wtw_task
 from dmloco_algos.registry import POLICY_REGISTRY
@@ -24,14 +24,7 @@ WTW_TINY = replace(TINY, gait=ALL_GAITS)
 
 @pytest.mark.parametrize("reference", [True, False], ids=["residual", "pure"])
 def test_a_tiny_wtw_run_resumes_exactly_after_sigkill(tmp_path, reference):
-    config = replace(WTW_TINY, reference=reference)
-    whole = tmp_path / "whole"
-    train_expert(config, whole, progress=False)
-    killed = tmp_path / "killed"
-    kill_run(killed, "step", 4 * config.n_steps + 3, config)
-    assert read_state(killed)["timesteps"] == 128
-    train_expert(config, killed, resume=True, progress=False)
-    assert_same_run(whole, killed)
+    whole = whole_and_resumed(replace(WTW_TINY, reference=reference), tmp_path)
     identity = identify_expert_file(whole / LATEST_MODEL)
     assert (identity.gait, identity.reference) == (ALL_GAITS, reference)
 
