@@ -39,6 +39,9 @@ FLAGGED = ROOT / "datasets" / "instructions" / "flagged.tsv"
 HELDOUT = ROOT / "datasets" / "instructions" / "heldout.tsv"
 HELDOUT_FLAGGED = ROOT / "datasets" / "instructions" / "heldout_flagged.tsv"
 HELDOUT_LABEL = "held-out (written after the rules were frozen; the reader since fixed for bugs it revealed)"
+FRESH = ROOT / "datasets" / "instructions" / "heldout2.tsv"
+FRESH_FLAGGED = ROOT / "datasets" / "instructions" / "heldout2_flagged.tsv"
+FRESH_LABEL = "second held-out set (written by someone else after the last fix; untuned)"
 HELDOUT_PRE_FIX = {
     "heldout": {
         "v2": {"n": 251, "gait_accuracy": 243 / 251, "fully_right": 241 / 251, "mae_vx": 0.004195, "mae_vy": 0.003187,
@@ -68,6 +71,24 @@ class HeldOut:
     flagged_rows: list[list[str]]
     results: dict[str, list] | None = None
     flagged: dict[str, list] | None = None
+
+
+@dataclass
+class ScoredHeldOut(HeldOut):
+    """A held-out pair of files, decoded and scored (``scores``, ``flag_scores``: by version)."""
+
+    scores: dict | None = None
+    flag_scores: dict | None = None
+
+
+def score_held_out(encoder: LanguageGoalEncoder, path: Path, flagged_path: Path) -> ScoredHeldOut:
+    """Decode and score a held-out instruction file and its flagged file, v2 and v1."""
+    held = ScoredHeldOut(load_cases(path), read_tsv(flagged_path))
+    held.scores, held.results = score_cases(encoder, held.cases)
+    texts = [text for _, text in held.flagged_rows]
+    held.flagged = {"v2": encoder.interpret_batch(texts), "v1": v1_results(encoder, texts)}
+    held.flag_scores = {version: score_flagged(r, held.flagged_rows) for version, r in held.flagged.items()}
+    return held
 
 
 @dataclass(frozen=True)
@@ -152,10 +173,17 @@ def score_flagged(results: list, rows: list[list[str]]) -> dict[str, dict[str, i
 
 
 def decode_times(encoder: LanguageGoalEncoder, texts: list[str]) -> dict[str, dict[str, float]]:
-    """Time of decoding one instruction, milliseconds, on one thread, for v2 (:meth:`interpret`) and v1 (the
-    network alone), interleaved per text so both see the same load: median and p90 of the wall time, and of
+    """Time of decoding one instruction, milliseconds, on one thread, for v2 (:meth:`interpret`, MiniLM in the
+    encoder's backend and in PyTorch) and v1 (the network alone), interleaved per text so all see the same load: median and p90 of the wall time, and of
     the calling thread's CPU time (``time.thread_time``; less sensitive to other jobs on the machine)."""
-    decoders = {"v2": encoder.interpret, "v1": lambda text: v1_results(encoder, [text])[0]}
+    from dmloco_algos.language.features import MiniLMFeaturizer
+
+    in_torch = LanguageGoalEncoder(encoder.head, MiniLMFeaturizer(encoder.config.max_quantities, backend="torch"))
+    decoders = {
+        f"v2 (MiniLM in {encoder.featurizer.backend})": encoder.interpret,
+        "v2 (MiniLM in torch)": in_torch.interpret,
+        "v1 (network alone)": lambda text: v1_results(encoder, [text])[0],
+    }
     for text in texts[:10]:
         for decode in decoders.values():
             decode(text)  # warm-up: pint's registry, MiniLM's first pass
@@ -198,15 +226,10 @@ def main() -> None:
     flagged = encoder.interpret_batch([text for _, text in flagged_rows])
     report["flagged"] = score_flagged(flagged, flagged_rows)
 
-    heldout = HeldOut(load_cases(HELDOUT), read_tsv(HELDOUT_FLAGGED))
-    report["heldout"], heldout.results = score_cases(encoder, heldout.cases)
-    heldout.flagged = {
-        "v2": encoder.interpret_batch([text for _, text in heldout.flagged_rows]),
-        "v1": v1_results(encoder, [text for _, text in heldout.flagged_rows]),
-    }
-    report["heldout_flagged"] = {
-        version: score_flagged(r, heldout.flagged_rows) for version, r in heldout.flagged.items()
-    }
+    heldout = score_held_out(encoder, HELDOUT, HELDOUT_FLAGGED)
+    report["heldout"], report["heldout_flagged"] = heldout.scores, heldout.flag_scores
+    fresh = score_held_out(encoder, FRESH, FRESH_FLAGGED)
+    report["heldout2"], report["heldout2_flagged"] = fresh.scores, fresh.flag_scores
 
     test = load_corpus()["test"]
     test_velocity = np.array([(i.vx, i.vy, i.wz) for i in test])
@@ -214,9 +237,9 @@ def main() -> None:
     for version, decoded in (("v2", encoder.interpret_batch(test_texts)), ("v1", v1_results(encoder, test_texts))):
         report["test_split"][version] = score(decoded, test_gaits, test_velocity)
     report["decode_time_ms"] = decode_times(encoder, [c.text for c in cases + heldout.cases])
-    report["decode_ms_one_thread"] = report["decode_time_ms"]["v2"]["median"]
+    report["decode_ms_one_thread"] = next(iter(report["decode_time_ms"].values()))["median"]
     report["heldout_pre_fix"] = HELDOUT_PRE_FIX
-    write_report(report, cases, results["v2"], categories, flagged_rows, flagged, heldout)
+    write_report(report, cases, results["v2"], categories, flagged_rows, flagged, heldout, fresh)
 
 
 def _failures(cases: list[Case], decoded: list, right: list[bool]) -> list[str]:
@@ -302,8 +325,56 @@ def heldout_lines(report: dict, heldout: HeldOut) -> list[str]:
     return lines + [""]
 
 
+def fresh_lines(fresh: ScoredHeldOut) -> list[str]:
+    """The second held-out set's sections: its first, untuned scoring."""
+    categories = list(fresh.scores["v2"]["categories"])
+    lines = [
+        f"## Hand-written set, {FRESH_LABEL}",
+        "",
+        f"`datasets/instructions/heldout2.tsv`, {len(fresh.cases)} instructions in the same 10 categories and "
+        "conventions, written by someone who read neither the rules nor the earlier sets, after the last change "
+        "to the reader. Nothing was changed after looking at it: these are untuned figures.",
+        "",
+        "| category | n | v2 gait % | v2 fully right % | v2 MAE vx / vy / wz | v1 gait % | v1 fully right % "
+        "| v1 MAE vx / vy / wz |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        _both_row(c, fresh.scores["v2"]["categories"][c], fresh.scores["v1"]["categories"][c]) for c in categories
+    ]
+    lines += [_both_row("**all**", fresh.scores["v2"]["all"], fresh.scores["v1"]["all"]), ""]
+    lines += [
+        f"## Flagged cases, {FRESH_LABEL}",
+        "",
+        f"`datasets/instructions/heldout2_flagged.tsv`, {len(fresh.flagged_rows)} cases.",
+        "",
+        "| expected flag | n | v2 flagged | v2 with that flag |",
+        "|---|---|---|---|",
+    ]
+    for kind, m in (*fresh.flag_scores["v2"].items(), ("**all**", _flag_total(fresh.flag_scores["v2"]))):
+        lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} |")
+    lines += [
+        "",
+        "## Second held-out instructions v2 gets wrong",
+        "",
+        "| category | instruction | expected | decoded |",
+    ]
+    lines += ["|---|---|---|---|", *_failures(fresh.cases, fresh.results["v2"], fresh.scores["v2"]["all"]["right"])]
+    lines += _missed_flags(
+        fresh.flagged_rows, fresh.flagged["v2"], "Second held-out flagged cases without their flag (v2)"
+    )
+    return lines + [""]
+
+
 def write_report(
-    report: dict, cases: list[Case], decoded: list, categories: list[str], flagged_rows, flagged, heldout: HeldOut
+    report: dict,
+    cases: list[Case],
+    decoded: list,
+    categories: list[str],
+    flagged_rows,
+    flagged,
+    heldout: HeldOut,
+    fresh: ScoredHeldOut,
 ) -> None:
     """The Markdown tables and the JSON."""
     hand = report["handwritten"]
@@ -337,13 +408,14 @@ def write_report(
         lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} |")
     lines.append("")
     lines += heldout_lines(report, heldout)
+    lines += fresh_lines(fresh)
     split, timing = report["test_split"], report["decode_time_ms"]
     lines += ["## Generated test split (`dmloco_gym/language/data/test.jsonl`)", "",
               "| decoding | n | gait % | fully right % | MAE vx / vy / wz |", "|---|---|---|---|---|",
               _row("v2", split["v2"]), _row("v1", split["v1"]), "",
               "## Decode time", "",
               f"One instruction per call on one thread (`torch.set_num_threads(1)`), over the hand-written and "
-              f"held-out sets, {TIMING_REPEATS} passes, v1 and v2 interleaved per instruction so both see the same "
+              f"held-out sets, {TIMING_REPEATS} passes, the decoders interleaved per instruction so all see the same "
               f"machine load ({os.cpu_count()} CPUs here).", "",
               "| decoding | calls | wall median ms | wall p90 ms | CPU median ms | CPU p90 ms |",
               "|---|---|---|---|---|---|",
@@ -355,7 +427,7 @@ def write_report(
     lines += ["|---|---|---|---|", *_failures(cases, decoded, hand["v2"]["all"]["right"])]
     lines += _missed_flags(flagged_rows, flagged, "Flagged cases without their flag")
     OUT_MD.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    for scores in (hand, report["heldout"]):
+    for scores in (hand, report["heldout"], report["heldout2"]):
         for version in scores.values():
             for block in (version["all"], *version["categories"].values()):
                 block.pop("right", None)

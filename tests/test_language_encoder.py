@@ -179,3 +179,18 @@ def test_decoding_does_not_depend_on_the_batch(encoder):
         ["bound backwards slowly", "could you please trot forward at zero point six metres per second now"]
     )
     np.testing.assert_allclose(batched[:1], alone, atol=1e-5)
+
+
+def test_onnx_runtime_minilm_gives_the_pytorch_features(tmp_path, monkeypatch):
+    monkeypatch.setenv("DMLOCO_CACHE_DIR", str(tmp_path))
+    texts = ["trot forward at 0.5 m/s", "pace left slowly while turning right at 0.2 rad/s", "stop"]
+    in_torch = MiniLMFeaturizer(backend="torch")(texts)
+    onnx = MiniLMFeaturizer(backend="onnx")
+    in_onnx = onnx(texts)
+    assert len(list(tmp_path.glob("minilm-*.onnx"))) == 1  # exported once, into the cache
+    for name in ("sentence", "tokens"):
+        np.testing.assert_allclose(getattr(in_onnx, name), getattr(in_torch, name), atol=1e-5)
+    for name in ("token_mask", "token_slot", "kinds", "values", "mask"):
+        np.testing.assert_array_equal(getattr(in_onnx, name), getattr(in_torch, name))
+    with pytest.raises(ValueError, match="backend='tensorflow'"):
+        MiniLMFeaturizer(backend="tensorflow")

@@ -106,19 +106,22 @@ class LanguageGoalEncoder:
     """Instruction -> goal, with all-MiniLM-L6-v2 and a trained :class:`GoalHead`.
 
     :param head: the trained head; its ``config`` holds the decision settings.
-    :param featurizer: MiniLM featurizer; built on first use when omitted.
+    :param featurizer: MiniLM featurizer; built on first use when omitted, with ``backend``.
+    :param backend: where MiniLM runs when the featurizer is built here: ``"onnx"`` (ONNX Runtime,
+        one thread: the faster decode) or ``"torch"``.
     """
 
-    def __init__(self, head: GoalHead, featurizer: MiniLMFeaturizer | None = None):
+    def __init__(self, head: GoalHead, featurizer: MiniLMFeaturizer | None = None, backend: str = "onnx"):
         self.head = head.eval()
         self.config = head.config
         self._featurizer = featurizer
+        self.backend = backend
 
     @property
     def featurizer(self) -> MiniLMFeaturizer:
         """The MiniLM featurizer, loaded on first use."""
         if self._featurizer is None:
-            self._featurizer = MiniLMFeaturizer(self.config.max_quantities)
+            self._featurizer = MiniLMFeaturizer(self.config.max_quantities, backend=self.backend)
         return self._featurizer
 
     # ---- inference ----------------------------------------------------------------------
