@@ -127,7 +127,8 @@ def identify_expert_file(path: str | Path) -> ExpertIdentity:
     entry = find_by_sha256(file_sha256(path), kind=EXPERT_KIND)
     if entry is not None:
         source = f"manifest entry {entry['name']!r}"
-        return ExpertIdentity(entry["gait"], float(entry["residual_scale"]), source, bool(entry.get("reference", True)))
+        reference, method = bool(entry.get("reference", True)), entry.get("method", "ppo")
+        return ExpertIdentity(entry["gait"], float(entry["residual_scale"]), source, reference, method)
     identity = _from_run_state(path)
     if identity is not None:
         return identity
