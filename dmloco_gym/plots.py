@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,42 @@ def plot_contact_diagram(
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def plot_policy_gait(
+    policy: Callable[[dict[str, np.ndarray]], np.ndarray],
+    gait: str,
+    path: str | Path,
+    title: str = "",
+    speed: float = 0.5,
+    seconds: float = 3.0,
+    seed: int = 0,
+) -> Path:
+    """Run ``policy`` for one episode of the ``gait`` task at ``speed`` m/s forward and save its gait diagram.
+
+    The episode stops early at a fall, so a short diagram shows one. The commanded contacts are drawn
+    behind the measured ones.
+
+    :param policy: a batch policy: a dict of (1, ...) observations -> (1, 12) actions.
+    :param gait: the gait task (``DMLoco-<Gait>-v0``, privileged observations).
+    """
+    import gymnasium as gym
+
+    from dmloco_gym.registration import env_id
+
+    env = gym.make(env_id(gait), privileged_obs=True)
+    observation, _ = env.reset(seed=seed, options={"command": (speed, 0.0, 0.0)})
+    contacts, desired = [], []
+    for _ in range(round(seconds / CONTROL_DT)):
+        action = policy({key: value[None] for key, value in observation.items()})[0]
+        observation, _, terminated, _, info = env.step(action)
+        contacts.append(info["foot_contact"])
+        desired.append(info["desired_contact"])
+        if terminated:
+            break
+    env.close()
+    title = title or f"{gait}, {speed:g} m/s forward"
+    return plot_contact_diagram(np.array(contacts), path, title=title, commanded=np.array(desired))
 
 
 def _runs(mask: np.ndarray, dt: float) -> list[tuple[float, float]]:

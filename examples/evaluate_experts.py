@@ -17,7 +17,6 @@ import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numpy as np
 import torch
 
 import dmloco_gym  # noqa: F401
@@ -26,7 +25,7 @@ from dmloco_algos.experts.policy import load_expert
 from dmloco_algos.experts.shipping import artifact_name, ship_expert
 from dmloco_gym.evaluation import evaluate_velocity
 from dmloco_gym.gaits import GAITS
-from dmloco_gym.plots import plot_contact_diagram
+from dmloco_gym.plots import plot_policy_gait
 
 BARS = {"trot": (0.98, 0.14), "bound": (0.98, 0.11), "pace": (0.98, 0.16), "pronk": (0.98, 0.27)}
 """Issue bars: success rate and tracking MSE (gait accuracy >= 0.90 for all)."""
@@ -46,25 +45,6 @@ class Args:
     """where the training runs are"""
     out: str = "examples/results"
     """where the JSON, PNG and Markdown go"""
-
-
-def gait_diagram(policy, gait: str, path: Path) -> None:
-    """One 3 s episode at 0.5 m/s forward, drawn as a contact diagram."""
-    import gymnasium as gym
-
-    from dmloco_gym.registration import env_id
-
-    env = gym.make(env_id(gait), privileged_obs=True)
-    observation, _ = env.reset(seed=0, options={"command": (0.5, 0.0, 0.0)})
-    contacts, desired = [], []
-    for _ in range(150):
-        action = policy({key: value[None] for key, value in observation.items()})[0]
-        observation, _, terminated, _, info = env.step(action)
-        contacts.append(info["foot_contact"])
-        desired.append(info["desired_contact"])
-        if terminated:
-            break
-    plot_contact_diagram(np.array(contacts), path, title=f"expert-{gait}, 0.5 m/s forward", commanded=np.array(desired))
 
 
 def main() -> None:
@@ -91,7 +71,7 @@ def main() -> None:
         result.update(policy=f"expert-{gait}", episodes=args.episodes, args=asdict(args))
         (out / f"expert_{gait}{suffix}.json").write_text(json.dumps(result, indent=2) + "\n")
         if not args.seed:
-            gait_diagram(policy, gait, out / f"expert_{gait}_gait.png")
+            plot_policy_gait(policy, gait, out / f"expert_{gait}_gait.png", title=f"expert-{gait}, 0.5 m/s forward")
             _record(gait, result)
         m, entry = result["per_gait"][gait], artifact_entry(artifact_name(gait))
         success_bar, mse_bar = BARS[gait]

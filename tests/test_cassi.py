@@ -124,6 +124,8 @@ def test_skills_are_drawn_per_episode_and_redrawn_when_one_ends():
 def test_a_tiny_cassi_run_resumes_exactly_after_sigkill_and_loads_with_its_map(tmp_path):
     whole = whole_and_resumed(CASSI_TINY, tmp_path)
     assert identify_expert_file(whole / LATEST_MODEL).method == "cassi"
+    logged = _tensorboard_tags(whole / "tb")
+    assert {"cassi/style_loss", "cassi/gradient_penalty", "cassi/skill_loss", "reward/style", "reward/skill"} <= logged
     with pytest.raises(ValueError, match=r"resume: .*skills=6 \(--skills; run: 4\)"):
         train_expert(replace(CASSI_TINY, skills=6, timesteps=640), whole, resume=True, progress=False)
     with pytest.raises(FileNotFoundError, match="dmloco ship-cassi"):
@@ -148,3 +150,14 @@ def test_config_refuses_what_cassi_cannot_do():
         CassiConfig(gait="trot")
     with pytest.raises(ValueError, match="skills=1"):
         CassiConfig(skills=1)
+
+
+def _tensorboard_tags(folder):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tags = set()
+    for events in folder.rglob("events.out.tfevents.*"):
+        accumulator = EventAccumulator(str(events))
+        accumulator.Reload()
+        tags |= set(accumulator.Tags()["scalars"])
+    return tags

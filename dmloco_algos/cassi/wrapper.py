@@ -141,6 +141,13 @@ class CassiVecEnv(VecEnvWrapper):
             disagreement.numpy().astype(np.float64),
         )
 
+    def training_metrics(self) -> dict[str, float]:
+        """The last discriminator update's mean losses (read by the trainer's logger): ``cassi/style_loss``
+        and its parts ``cassi/style_expert``, ``cassi/style_policy``, ``cassi/gradient_penalty``, and
+        ``cassi/skill_loss`` (the ensemble's cross-entropy, summed over members)."""
+        names = {"loss": "style_loss", "expert": "style_expert", "policy": "style_policy", "skill": "skill_loss"}
+        return {f"cassi/{names.get(name, name)}": value for name, value in self.last_update.items()}
+
     # ------------------------------------------------------------------ discriminator training
 
     def update_discriminators(self) -> dict[str, float]:

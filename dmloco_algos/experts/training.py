@@ -109,7 +109,7 @@ def train_expert(config: ExpertConfig, run_dir: Path, resume: bool = False, prog
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
-            callback=RolloutCheckpoints(save, config.checkpoint_every),
+            callback=[RolloutCheckpoints(save, config.checkpoint_every), RolloutMetrics()],
             reset_num_timesteps=not resume,
             tb_log_name=f"expert_{config.gait}" if config.method == "ppo" else config.method,
             progress_bar=progress,
@@ -232,3 +232,34 @@ class RolloutCheckpoints(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class RolloutMetrics(BaseCallback):
+    """Logs, at the end of each rollout, the mean of every ``info["reward_<term>"]`` (as
+    ``reward/<term>``, before scaling by the normalizer) and what any wrapper of the training env
+    reports through a ``training_metrics()`` method (CASSI's discriminator losses, as
+    ``<method>/<name>``). Logging only: it draws no random numbers, so resumed runs stay exact."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._sums: dict[str, float] = {}
+        self._counts: dict[str, int] = {}
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            for key, value in info.items():
+                if key.startswith("reward_"):
+                    self._sums[key] = self._sums.get(key, 0.0) + float(value)
+                    self._counts[key] = self._counts.get(key, 0) + 1
+        return True
+
+    def _on_rollout_end(self) -> None:
+        for key, total in self._sums.items():
+            self.logger.record(f"reward/{key.removeprefix('reward_')}", total / self._counts[key])
+        self._sums, self._counts = {}, {}
+        env = self.training_env
+        while env is not None:
+            if hasattr(env, "training_metrics"):
+                for name, value in env.training_metrics().items():
+                    self.logger.record(name, value)
+            env = getattr(env, "venv", None)
