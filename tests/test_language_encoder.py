@@ -95,6 +95,16 @@ def test_known_phrases(encoder, text, gait, velocity):
     assert result.goal[3 + GAITS.index(gait)] == 1.0
 
 
+@pytest.mark.parametrize(
+    ("text", "axis", "value"),
+    [("rotate left at 200 deg/s", 2, 0.5), ("spin clockwise at 3 rad/s", 2, -0.5), ("trot backward at 9 m/s", 0, -1.0)],
+)
+def test_the_texts_direction_gives_the_sign_even_far_out_of_range(encoder, text, axis, value):
+    result = encoder.interpret(text)
+    assert result.recognized and result.clamped, result.reason
+    assert result.goal[axis] == pytest.approx(value)
+
+
 @pytest.mark.parametrize("text", ["make me a sandwich", "", "   ", "x" * 5000, "what's the weather in Oslo?"])
 def test_nonsense_gives_the_flagged_stop_goal(encoder, text):
     result = encoder.interpret(text)

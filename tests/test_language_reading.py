@@ -253,3 +253,78 @@ def test_unknown_gaits_and_gaitless_verbs_are_rejected_never_mapped(text, word):
 )
 def test_words_near_unknown_gaits_are_not_rejected(text):
     assert read_instruction(text).flag is None
+
+
+@pytest.mark.parametrize(
+    ("text", "gait", "directions"),
+    [
+        ("walk forward with the hind legs touching down together, then the front legs", "bound", {"vx": 1}),
+        ("both left feet step at once and both right feet step at once, go ahead", "pace", {"vx": 1}),
+        ("sidestep right keeping the left pair of legs and the right pair in sync", "pace", {"vy": -1}),
+        ("back up at 0.2 m/s moving the legs on the same side as one", "pace", {"vx": -1}),
+        ("advance slowly with the diagonal pairs alternating", "trot", {"vx": 1}),
+        ("couple front-left with rear-right as you go forward", "trot", {"vx": 1}),
+    ],
+)
+def test_leg_groups_name_the_gait_and_their_sides_are_no_directions(text, gait, directions):
+    reading = read_instruction(text)
+    assert reading.flag is None, reading.reason
+    gerunds = {"trot": "trotting", "pace": "pacing", "bound": "bounding"}
+    assert [g for g in gerunds.values() if g in reading.text] == [gerunds[gait]]
+    assert reading.directions == directions
+
+
+def test_leg_groups_of_two_gaits_are_a_contradiction():
+    reading = read_instruction("front legs together and all four feet together, go forward")
+    assert reading.flag == "contradiction" and "two gaits" in reading.reason
+
+
+@pytest.mark.parametrize(
+    ("text", "read_as"),
+    [
+        ("go not backward but forward at 0.4 m/s", "go forward at 0.4 m/s"),
+        ("pronk, not to the left but to the right", "pronk, to the right"),
+    ],
+)
+def test_not_x_but_y_keeps_y(text, read_as):
+    assert read_instruction(text).text == read_as
+
+
+@pytest.mark.parametrize(
+    ("text", "word"),
+    [("tracking forward at 0.3 m/s", "tracking"), ("pairing up the legs, go forward", "pairing")],
+)
+def test_english_words_are_not_taken_for_distant_or_unknown_gait_typos(text, word):
+    reading = read_instruction(text)
+    assert reading.flag is None, reading.reason
+    assert word in reading.text
+
+
+@pytest.mark.parametrize(
+    ("text", "kinds"),
+    [
+        ("bound fwd 0.4 yaw left 0.1", ["linear", "angular"]),
+        ("spin cw 0.3", ["angular"]),
+        ("trot: backward 0.2, turn 0.4", ["linear", "angular"]),
+        ("strafe right 0.3", ["linear"]),
+    ],
+)
+def test_a_bare_number_takes_the_unit_of_the_motion_word_before_it(text, kinds):
+    assert [q.kind for q in read_instruction(text).quantities] == kinds
+
+
+@pytest.mark.parametrize(
+    ("text", "flag"),
+    [
+        ("pace ahead at 0.4 m/s while remaining completely still", "contradiction"),
+        ("walk forward in a tripod gait", "unknown_gait"),
+        ("use a crawling gait to the left", "unknown_gait"),
+        ("try the ripple gait, forward", "unknown_gait"),
+    ],
+)
+def test_more_rejections(text, flag):
+    assert read_instruction(text).flag == flag
+
+
+def test_at_a_crawl_is_a_speed_not_a_gait():
+    assert read_instruction("pace forward at a crawl").flag is None

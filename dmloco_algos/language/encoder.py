@@ -28,10 +28,11 @@ directions on one axis) or a non-finite number is rejected with that reason and 
 After the network, each moving axis takes its magnitude from what the text states: the number
 the axis attends to (attention >= 0.5 on one number slot of a matching unit), else the vague
 phrase's table value, else :data:`~dmloco_gym.language.UNSPECIFIED_SPEED` when the axis attends
-to words only. The network keeps deciding the gait, which axes move, their signs and which
-number belongs to which axis; an axis the text gives exactly one direction word for
-(``Reading.directions``) moves even when the network leaves it still. A magnitude beyond the command range is clamped to the range's edge,
-with ``clamped=True``, the ``"clamped"`` flag and the reason.
+to words only. The network keeps deciding the gait, which axes move and which number belongs to
+which axis; an axis the text gives exactly one direction word for (``Reading.directions``) moves
+even when the network leaves it still, in that direction (the network's sign decides only where
+the words give none). A magnitude beyond the command range is clamped to the range's edge, with
+``clamped=True``, the ``"clamped"`` flag and the reason.
 """
 
 from __future__ import annotations
@@ -297,7 +298,8 @@ def _stated_speeds(velocity: np.ndarray, reading: Reading, attention: np.ndarray
     speeds_stated = any(q.kind in ("linear", "angular", "bare", "vague") for q in reading.quantities)
     command, clamps = [0.0, 0.0, 0.0], []
     for axis in moving:
-        sign, high = float(np.sign(velocity[axis])), COMMAND_RANGES[axis][1]
+        sign = float(reading.directions.get(AXES[axis], np.sign(velocity[axis])))  # the text's direction wins
+        high = COMMAND_RANGES[axis][1]
         if axis in assigned:
             quantity = reading.quantities[assigned[axis]]
             magnitude = abs(quantity.value)
