@@ -10,7 +10,9 @@ and also scores the generated test split both ways. The rules were developed aga
 files, so ``heldout.tsv`` and ``heldout_flagged.tsv`` (same formats, written afterwards by someone
 who had not seen the rules) are scored and reported separately. The reader was later fixed for the
 generic bugs the held-out set revealed, so its figures are reported next to the untuned ones
-measured before those fixes (:data:`HELDOUT_PRE_FIX`). It times one
+measured before those fixes (:data:`HELDOUT_PRE_FIX`). Two later pairs written by someone else
+(:data:`LATER_SETS`) follow: ``heldout2`` (the reader since fixed for what it showed; its untuned
+figures in :data:`HELDOUT2_PRE_FIX`) and ``heldout3`` (untuned). It times one
 decode per instruction on one thread, v1 and v2 interleaved (median and p90). Writes
 ``examples/results/language_eval.md`` and ``examples/results/language_eval.json``.
 """
@@ -39,9 +41,49 @@ FLAGGED = ROOT / "datasets" / "instructions" / "flagged.tsv"
 HELDOUT = ROOT / "datasets" / "instructions" / "heldout.tsv"
 HELDOUT_FLAGGED = ROOT / "datasets" / "instructions" / "heldout_flagged.tsv"
 HELDOUT_LABEL = "held-out (written after the rules were frozen; the reader since fixed for bugs it revealed)"
-FRESH = ROOT / "datasets" / "instructions" / "heldout2.tsv"
-FRESH_FLAGGED = ROOT / "datasets" / "instructions" / "heldout2_flagged.tsv"
-FRESH_LABEL = "second held-out set (written by someone else after the last fix; untuned)"
+
+
+@dataclass(frozen=True)
+class LaterSet:
+    """A held-out pair of files written later by someone else, and how it was used.
+
+    :param pre_fix: its first (untuned) v2/v1 scores and v2 flag counts, when the reader was since
+        fixed for what it revealed; ``None`` while it is untuned.
+    """
+
+    stem: str
+    label: str
+    intro: str
+    pre_fix: dict | None = None
+
+
+HELDOUT2_PRE_FIX = {
+    "v2": {"n": 240, "gait_accuracy": 229 / 240, "fully_right": 226 / 240, "mae_vx": 0.007, "mae_vy": 0.001,
+           "mae_wz": 0.005},
+    "v1": {"n": 240, "gait_accuracy": 200 / 240, "fully_right": 129 / 240, "mae_vx": 0.092, "mae_vy": 0.035,
+           "mae_wz": 0.030},
+    "flagged_v2": {"clamped": (15, 15), "contradiction": (14, 15), "non_finite": (15, 15), "unknown_gait": (11, 15)},
+}  # fmt: skip
+"""The second held-out set's first scoring (untuned, commit 587016d), before the reader was fixed for the
+failure kinds it showed (leg-group descriptions, ``not X but Y``, English words taken for typos, several
+bare numbers, the sign of far out-of-range turns, unknown gaits named with ``gait``)."""
+LATER_SETS: tuple[LaterSet, ...] = (
+    LaterSet(
+        "heldout2",
+        "second held-out set (written by someone else; the reader since fixed for what it showed)",
+        "written by someone who read neither the rules nor the earlier sets. The reader was then fixed for the "
+        "failure kinds it showed, so the figures below are tuned on it; its untuned figures are the last row.",
+        HELDOUT2_PRE_FIX,
+    ),
+    LaterSet(
+        "heldout3",
+        "third held-out set (written by someone else after the last fix; untuned)",
+        "written by someone who read neither the rules, the earlier sets nor the corpus, after the fixes for the "
+        "second set were committed (e187202); first scored after that commit and not used to change the reader: "
+        "these are untuned figures.",
+    ),
+)
+"""The later held-out sets, in the order written."""
 HELDOUT_PRE_FIX = {
     "heldout": {
         "v2": {"n": 251, "gait_accuracy": 243 / 251, "fully_right": 241 / 251, "mae_vx": 0.004195, "mae_vy": 0.003187,
@@ -228,8 +270,11 @@ def main() -> None:
 
     heldout = score_held_out(encoder, HELDOUT, HELDOUT_FLAGGED)
     report["heldout"], report["heldout_flagged"] = heldout.scores, heldout.flag_scores
-    fresh = score_held_out(encoder, FRESH, FRESH_FLAGGED)
-    report["heldout2"], report["heldout2_flagged"] = fresh.scores, fresh.flag_scores
+    later = {}
+    for entry in LATER_SETS:
+        folder = HELDOUT.parent
+        later[entry.stem] = score_held_out(encoder, folder / f"{entry.stem}.tsv", folder / f"{entry.stem}_flagged.tsv")
+        report[entry.stem], report[f"{entry.stem}_flagged"] = later[entry.stem].scores, later[entry.stem].flag_scores
 
     test = load_corpus()["test"]
     test_velocity = np.array([(i.vx, i.vy, i.wz) for i in test])
@@ -239,7 +284,8 @@ def main() -> None:
     report["decode_time_ms"] = decode_times(encoder, [c.text for c in cases + heldout.cases])
     report["decode_ms_one_thread"] = next(iter(report["decode_time_ms"].values()))["median"]
     report["heldout_pre_fix"] = HELDOUT_PRE_FIX
-    write_report(report, cases, results["v2"], categories, flagged_rows, flagged, heldout, fresh)
+    report["heldout2_pre_fix"] = HELDOUT2_PRE_FIX
+    write_report(report, cases, results["v2"], categories, flagged_rows, flagged, heldout, later)
 
 
 def _failures(cases: list[Case], decoded: list, right: list[bool]) -> list[str]:
@@ -325,43 +371,53 @@ def heldout_lines(report: dict, heldout: HeldOut) -> list[str]:
     return lines + [""]
 
 
-def fresh_lines(fresh: ScoredHeldOut) -> list[str]:
-    """The second held-out set's sections: its first, untuned scoring."""
-    categories = list(fresh.scores["v2"]["categories"])
+def later_lines(later: LaterSet, scored: ScoredHeldOut, ordinal: str) -> list[str]:
+    """A later held-out set's sections: per-category table (v2 and v1), flagged table, what v2 gets wrong."""
+    categories = list(scored.scores["v2"]["categories"])
     lines = [
-        f"## Hand-written set, {FRESH_LABEL}",
+        f"## Hand-written set, {later.label}",
         "",
-        f"`datasets/instructions/heldout2.tsv`, {len(fresh.cases)} instructions in the same 10 categories and "
-        "conventions, written by someone who read neither the rules nor the earlier sets, after the last change "
-        "to the reader. Nothing was changed after looking at it: these are untuned figures.",
+        f"`datasets/instructions/{later.stem}.tsv`, {len(scored.cases)} instructions in the same 10 categories and "
+        f"conventions, {later.intro}",
         "",
         "| category | n | v2 gait % | v2 fully right % | v2 MAE vx / vy / wz | v1 gait % | v1 fully right % "
         "| v1 MAE vx / vy / wz |",
         "|---|---|---|---|---|---|---|---|",
     ]
     lines += [
-        _both_row(c, fresh.scores["v2"]["categories"][c], fresh.scores["v1"]["categories"][c]) for c in categories
+        _both_row(c, scored.scores["v2"]["categories"][c], scored.scores["v1"]["categories"][c]) for c in categories
     ]
-    lines += [_both_row("**all**", fresh.scores["v2"]["all"], fresh.scores["v1"]["all"]), ""]
+    lines += [_both_row("**all**", scored.scores["v2"]["all"], scored.scores["v1"]["all"])]
+    if later.pre_fix:
+        lines += [_both_row("all, before the fixes (untuned)", later.pre_fix["v2"], later.pre_fix["v1"])]
     lines += [
-        f"## Flagged cases, {FRESH_LABEL}",
         "",
-        f"`datasets/instructions/heldout2_flagged.tsv`, {len(fresh.flagged_rows)} cases.",
+        f"## Flagged cases, {later.label}",
+        "",
+        f"`datasets/instructions/{later.stem}_flagged.tsv`, {len(scored.flagged_rows)} cases.",
         "",
         "| expected flag | n | v2 flagged | v2 with that flag |",
         "|---|---|---|---|",
     ]
-    for kind, m in (*fresh.flag_scores["v2"].items(), ("**all**", _flag_total(fresh.flag_scores["v2"]))):
+    for kind, m in (*scored.flag_scores["v2"].items(), ("**all**", _flag_total(scored.flag_scores["v2"]))):
         lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} |")
+    if later.pre_fix:
+        before = later.pre_fix["flagged_v2"]
+        hits, total = sum(h for h, _ in before.values()), sum(n for _, n in before.values())
+        lines += ["", f"Before the fixes (untuned), v2 flagged {hits}/{total} with the expected flag: "
+                  + ", ".join(f"{kind} {h}/{n}" for kind, (h, n) in before.items()) + "."]  # fmt: skip
     lines += [
         "",
-        "## Second held-out instructions v2 gets wrong",
+        f"## {ordinal} held-out instructions v2 gets wrong",
         "",
         "| category | instruction | expected | decoded |",
     ]
-    lines += ["|---|---|---|---|", *_failures(fresh.cases, fresh.results["v2"], fresh.scores["v2"]["all"]["right"])]
+    lines += [
+        "|---|---|---|---|",
+        *_failures(scored.cases, scored.results["v2"], scored.scores["v2"]["all"]["right"]),
+    ]
     lines += _missed_flags(
-        fresh.flagged_rows, fresh.flagged["v2"], "Second held-out flagged cases without their flag (v2)"
+        scored.flagged_rows, scored.flagged["v2"], f"{ordinal} held-out flagged cases without their flag (v2)"
     )
     return lines + [""]
 
@@ -374,7 +430,7 @@ def write_report(
     flagged_rows,
     flagged,
     heldout: HeldOut,
-    fresh: ScoredHeldOut,
+    later: dict[str, ScoredHeldOut],
 ) -> None:
     """The Markdown tables and the JSON."""
     hand = report["handwritten"]
@@ -408,7 +464,8 @@ def write_report(
         lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} |")
     lines.append("")
     lines += heldout_lines(report, heldout)
-    lines += fresh_lines(fresh)
+    for entry, ordinal in zip(LATER_SETS, ("Second", "Third")):
+        lines += later_lines(entry, later[entry.stem], ordinal)
     split, timing = report["test_split"], report["decode_time_ms"]
     lines += ["## Generated test split (`dmloco_gym/language/data/test.jsonl`)", "",
               "| decoding | n | gait % | fully right % | MAE vx / vy / wz |", "|---|---|---|---|---|",
@@ -427,7 +484,7 @@ def write_report(
     lines += ["|---|---|---|---|", *_failures(cases, decoded, hand["v2"]["all"]["right"])]
     lines += _missed_flags(flagged_rows, flagged, "Flagged cases without their flag")
     OUT_MD.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    for scores in (hand, report["heldout"], report["heldout2"]):
+    for scores in (hand, report["heldout"], *(report[entry.stem] for entry in LATER_SETS)):
         for version in scores.values():
             for block in (version["all"], *version["categories"].values()):
                 block.pop("right", None)
