@@ -60,7 +60,7 @@ def test_train_resume_ship_and_load_by_name(tmp_path, sandbox_assets, capsys):
     assert entry["file"] == "experts/pace.zip" and entry["kind"] == "dmloco-gait-expert"
     assert entry["config"]["reward_scales"] == {"contact_schedule_force": -1.0}
     assert entry["command"].startswith("dmloco train-expert --gait pace --timesteps 384 --num-envs 8")
-    assert entry["residual_scale"] == 0.5 and entry["ship_command"] == "dmloco ship-expert --gait pace"
+    assert entry["residual_scale"] == 0.5 and entry["ship_command"] == f"dmloco ship-expert --gait pace --run-dir {run}"
     policy = load_policy("expert-pace")
     assert policy.privileged_obs and policy.history_length == 0
     result = evaluate_velocity(policy, gaits=["pace"], episodes=2)

@@ -7,11 +7,8 @@ import json
 from pathlib import Path
 
 from dmloco_algos.common.config_cli import add_config_arguments, config_from_args
-from dmloco_algos.experts.config import ALL_GAITS
+from dmloco_algos.experts.config import ALL_GAITS, DEFAULT_RUNS
 from dmloco_gym.gaits import GAITS
-
-DEFAULT_RUNS = Path("runs/experts")
-"""A gait's run directory defaults to ``runs/experts/<gait>``."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 from dmloco_gym.gaits import gait_index
+
+DEFAULT_RUNS: Path = Path("runs/experts")
+"""Where ``dmloco train-expert`` and ``ship-expert`` put and find a gait's run by default (``runs/experts/<gait>``)."""
 
 ALL_GAITS: str = "all"
 """``gait`` of the Walk-These-Ways-style policy: one PPO policy for all four gaits, commanded by the goal's

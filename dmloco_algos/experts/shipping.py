@@ -13,7 +13,7 @@ from dmloco_algos.common.assets import ASSETS_DIR
 from dmloco_algos.common.config_cli import config_flags
 from dmloco_algos.common.manifest import artifact_entry, record_artifact, verify_artifact
 from dmloco_algos.experts.checkpoint import EXPERT_KIND, identify_expert_file
-from dmloco_algos.experts.config import ALL_GAITS, ExpertConfig
+from dmloco_algos.experts.config import ALL_GAITS, DEFAULT_RUNS, ExpertConfig
 from dmloco_gym.io import atomic_write
 
 ASSETS: Path = ASSETS_DIR / "experts"
@@ -37,6 +37,12 @@ def train_command(config: dict[str, Any]) -> str:
     flags = config_flags(expert, skip=("gait", "net_arch", "reward_scales"))
     scales = [f"--reward-scale {term}={scale}" for term, scale in expert.reward_scales.items()]
     return " ".join(["dmloco train-expert --gait", expert.gait, *flags, *scales])
+
+
+def ship_command(gait: str, run_dir: Path) -> str:
+    """The ``dmloco ship-expert`` command line that ships ``run_dir`` (``--run-dir`` only when it is not the default)."""
+    default = Path(run_dir) == DEFAULT_RUNS / gait
+    return f"dmloco ship-expert --gait {gait}" + ("" if default else f" --run-dir {run_dir}")
 
 
 def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = None) -> Path:
@@ -64,7 +70,7 @@ def ship_expert(gait: str, run_dir: Path, evaluation: dict[str, Any] | None = No
         steps=state["timesteps"],
         wall_time_s=state["wall_time_s"],
         command=train_command(state["config"]),
-        ship_command=f"dmloco ship-expert --gait {gait}",
+        ship_command=ship_command(gait, run_dir),
         gait=gait,
         residual_scale=state["config"]["residual_scale"],
         reference=state["config"].get("reference", True),
