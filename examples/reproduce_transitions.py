@@ -6,6 +6,7 @@
     dmloco evaluate --policy diffuseloco --task transition --episodes 25 --json examples/results/transition_diffuseloco.json
     dmloco evaluate --policy wtw --task transition --episodes 25 --json examples/results/transition_wtw.json
     dmloco evaluate --policy cassi --task transition --episodes 25 --json examples/results/transition_cassi.json
+    dmloco evaluate --policy runs/wtw/checkpoint.zip --task transition --episodes 25 --json examples/results/transition_wtw_residual.json
     python examples/reproduce_transitions.py
 
 A policy without a JSON is left out of the figure and the table.
@@ -38,6 +39,7 @@ POLICIES: dict[str, str] = {
     "BeT": "transition_bet",
     "DiffuseLoco": "transition_diffuseloco",
     "WTW": "transition_wtw",
+    "WTW-style, residual": "transition_wtw_residual",
     "Cassi": "transition_cassi",
 }
 """Figure label -> JSON stem in the results folder (``<stem>.json`` is seed 0, ``<stem>_seed<N>.json`` seed N)."""
