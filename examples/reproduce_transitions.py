@@ -74,7 +74,7 @@ def quick_falls(data: dict, speed: float) -> int:
 
 
 def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
-    figure, axis = plt.subplots(figsize=(9, 4))
+    figure, axis = plt.subplots(figsize=(11, 4))
     speeds = [str(s) for s in TRANSITION_SPEEDS]
     x = np.arange(len(speeds))
     bars = [(f"paper {label}", PAPER[label], {}) for label in PAPER]
@@ -83,13 +83,15 @@ def plot(runs: dict[str, dict[int, dict]], path: Path) -> Path:
             values = [data["per_speed"][s]["success_rate"] for s in speeds]
             bars.append((f"ours {label} (seed {seed})", values, {}))
     width = 0.8 / len(bars)
+    colors = plt.get_cmap("tab20").colors  # one color per bar: more bars than tab10 has colors
     for i, (name, values, _) in enumerate(bars):
         hatch = "//" if name.startswith("paper") else None
-        axis.bar(x + (i - (len(bars) - 1) / 2) * width, values, width, label=name, hatch=hatch, alpha=0.85)
+        offset = (i - (len(bars) - 1) / 2) * width
+        axis.bar(x + offset, values, width, label=name, hatch=hatch, alpha=0.9, color=colors[i % len(colors)])
     axis.set_xticks(x, [f"{s} m/s" for s in speeds])
     axis.set_ylabel("transition success")
     axis.set_ylim(0, 1.05)
-    axis.legend(fontsize=7, ncol=2)
+    axis.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the bars, not on them
     axis.set_title("Gait transitions (trot->bound, bound->pace, pace->pronk, pronk->trot), switch at 5 s", fontsize=9)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
