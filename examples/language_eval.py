@@ -270,9 +270,8 @@ def main() -> None:
 
     heldout = score_held_out(encoder, HELDOUT, HELDOUT_FLAGGED)
     report["heldout"], report["heldout_flagged"] = heldout.scores, heldout.flag_scores
-    later = {}
+    later, folder = {}, HELDOUT.parent
     for entry in LATER_SETS:
-        folder = HELDOUT.parent
         later[entry.stem] = score_held_out(encoder, folder / f"{entry.stem}.tsv", folder / f"{entry.stem}_flagged.tsv")
         report[entry.stem], report[f"{entry.stem}_flagged"] = later[entry.stem].scores, later[entry.stem].flag_scores
 

@@ -244,18 +244,22 @@ class RolloutMetrics(BaseCallback):
         super().__init__()
         self._sums: dict[str, float] = {}
         self._counts: dict[str, int] = {}
+        self._terms: list[str] = []
 
     def _on_step(self) -> bool:
-        for info in self.locals.get("infos", ()):
-            for key, value in info.items():
-                if key.startswith("reward_"):
-                    self._sums[key] = self._sums.get(key, 0.0) + float(value)
-                    self._counts[key] = self._counts.get(key, 0) + 1
+        infos = self.locals.get("infos", ())
+        if infos and not self._terms:  # the env's reward terms, read once: this runs every env step
+            self._terms = [key for key in infos[0] if key.startswith("reward_")]
+        for key in self._terms:
+            values = [info[key] for info in infos if key in info]
+            self._sums[key] = self._sums.get(key, 0.0) + float(sum(values))
+            self._counts[key] = self._counts.get(key, 0) + len(values)
         return True
 
     def _on_rollout_end(self) -> None:
         for key, total in self._sums.items():
-            self.logger.record(f"reward/{key.removeprefix('reward_')}", total / self._counts[key])
+            if self._counts[key]:
+                self.logger.record(f"reward/{key.removeprefix('reward_')}", total / self._counts[key])
         self._sums, self._counts = {}, {}
         env = self.training_env
         while env is not None:
