@@ -223,6 +223,12 @@ class TransitionMixTask(Task):
     :param first_switch: window of the first switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch, in [0, 1].
     :param second_gap: window of the time from the first switch to the second, seconds.
+    :param cell_weights: sampling weights of the transition cells (:func:`transition_cells`: every
+        ordered gait pair times ``speed_bins`` equal bins of ``speed_range``), one per cell, e.g.
+        from a failure curriculum; the pair and speed bin of a transition episode are drawn from
+        them and the speed is uniform in its bin. ``None``: pairs and speeds uniform. The weights
+        may be replaced between episodes (``task.cell_weights = ...``).
+    :param speed_bins: the number of speed bins of the cells.
     """
 
     velocity_share: float = 0.2
@@ -230,6 +236,8 @@ class TransitionMixTask(Task):
     first_switch: tuple[float, float] = (1.0, 2.0)
     second_switch_share: float = 0.5
     second_gap: tuple[float, float] = (1.5, 2.5)
+    cell_weights: Sequence[float] | None = None
+    speed_bins: int = 3
     name: str = "transition-mix"
 
     def __post_init__(self) -> None:
@@ -242,19 +250,51 @@ class TransitionMixTask(Task):
                 raise ValueError(f"{window}=({low}, {high}) must satisfy 0 <= low <= high")
         for speed in self.speed_range:
             validate_command((speed, 0.0, 0.0))
+        if self.speed_bins < 1:
+            raise ValueError(f"speed_bins={self.speed_bins} must be at least 1")
+        if self.cell_weights is not None:
+            check_cell_weights(self.cell_weights, self.speed_bins)
+
+    def _draw_cell(self, rng: np.random.Generator) -> tuple[int, int, float]:
+        """First gait, second gait and forward speed of a transition episode."""
+        if self.cell_weights is None:
+            speed = float(rng.uniform(*self.speed_range))
+            first = int(rng.integers(len(GAITS)))
+            return first, _other_gait(rng, first), speed
+        weights = check_cell_weights(self.cell_weights, self.speed_bins)
+        first, second, bin_ = transition_cells(self.speed_bins)[int(rng.choice(len(weights), p=weights))]
+        edges = np.linspace(*self.speed_range, self.speed_bins + 1)
+        return first, second, float(rng.uniform(edges[bin_], edges[bin_ + 1]))
 
     def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         if rng.uniform() < self.velocity_share:
             gait = int(rng.integers(len(GAITS)))
             return GoalSchedule(sample_command(rng, "uniform"), gait)
-        command = (float(rng.uniform(*self.speed_range)), 0.0, 0.0)
-        first = int(rng.integers(len(GAITS)))
-        second = _other_gait(rng, first)
+        first, second, speed = self._draw_cell(rng)
+        command = (speed, 0.0, 0.0)
         switch = _step(rng.uniform(*self.first_switch))
         changes = [GoalChange(switch, command, second)]
         if rng.uniform() < self.second_switch_share:
             changes.append(GoalChange(switch + _step(rng.uniform(*self.second_gap)), command, _other_gait(rng, second)))
         return GoalSchedule(command, first, tuple(changes))
+
+
+def transition_cells(speed_bins: int) -> list[tuple[int, int, int]]:
+    """The cells of :class:`TransitionMixTask`'s curriculum: ``(first gait, second gait, speed bin)``
+    for every ordered pair of different gaits and every speed bin, in a fixed order."""
+    gaits = range(len(GAITS))
+    return [(a, b, k) for a in gaits for b in gaits if a != b for k in range(speed_bins)]
+
+
+def check_cell_weights(weights: Sequence[float], speed_bins: int) -> np.ndarray:
+    """``weights`` normalized to sum 1; ``ValueError`` unless one finite, non-negative weight per cell."""
+    array = np.asarray(weights, dtype=np.float64)
+    cells = len(transition_cells(speed_bins))
+    if array.shape != (cells,):
+        raise ValueError(f"cell_weights has shape {array.shape}; expected ({cells},): one per transition cell")
+    if not np.all(np.isfinite(array)) or np.any(array < 0) or array.sum() <= 0:
+        raise ValueError(f"cell_weights must be finite, non-negative and not all zero, got {array.tolist()}")
+    return array / array.sum()
 
 
 def _other_gait(rng: np.random.Generator, gait: int) -> int:

@@ -52,3 +52,23 @@ def test_bad_windows_are_refused_by_name():
     with pytest.raises(ValueError, match="first_switch=\\(3.0, 2.0\\)"):
         TransitionMixTask(first_switch=(3.0, 2.0))
     assert isinstance(make_task("transition-mix"), TransitionMixTask)
+
+
+def test_cell_weights_draw_only_the_weighted_cells_and_their_speed_bin():
+    from dmloco_gym.gaits import gait_index
+    from dmloco_gym.tasks import transition_cells
+
+    cells = transition_cells(3)
+    weights = [0.0] * len(cells)
+    weights[cells.index((gait_index("trot"), gait_index("bound"), 2))] = 1.0
+    task = TransitionMixTask(velocity_share=0.0, cell_weights=weights)
+    for schedule in _schedules(task, 200):
+        assert schedule.gait == gait_index("trot") and schedule.changes[0].gait == gait_index("bound")
+        assert 0.7 - 1e-9 <= schedule.command[0] <= 1.0
+
+
+def test_cell_weights_are_checked():
+    with pytest.raises(ValueError, match="one per transition cell"):
+        TransitionMixTask(cell_weights=[1.0, 2.0])
+    with pytest.raises(ValueError, match="non-negative"):
+        TransitionMixTask(cell_weights=[-1.0] + [1.0] * 35)

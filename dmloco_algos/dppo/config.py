@@ -44,6 +44,11 @@ class FinetuneConfig:
     :param gait_keeping: the one gait-keeping term: this scale (a penalty, so <= 0) on both
         contact-schedule terms (foot force in swing, foot speed in stance) added to the tracking
         reward (0: the paper's simple reward).
+    :param curriculum: draw the transition episodes' pair and speed bin from a failure curriculum
+        (:class:`~dmloco_algos.dppo.curriculum.FailureCurriculum`: weights follow each cell's fall
+        rate in the training rollouts) instead of uniformly.
+    :param curriculum_floor: the curriculum's smallest cell weight.
+    :param curriculum_decay: the curriculum's forgetting factor per iteration.
     :param first_switch: window of the first gait switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch.
     :param second_gap: window of the time from the first switch to the second, seconds.
@@ -78,6 +83,9 @@ class FinetuneConfig:
     velocity_share: float = 0.2
     speed_range: tuple[float, float] = (0.1, 1.0)
     gait_keeping: float = 0.0
+    curriculum: bool = False
+    curriculum_floor: float = 0.05
+    curriculum_decay: float = 0.8
     first_switch: tuple[float, float] = (2.0, 3.0)
     second_switch_share: float = 0.5
     second_gap: tuple[float, float] = (1.0, 2.0)

@@ -26,6 +26,7 @@ from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
 from dmloco_algos.diffusion.checkpoint import FORMAT_VERSION, POLICY_KIND
 from dmloco_algos.diffusion.policy import DiffusionPolicy, SamplerConfig, scheduler_config
 from dmloco_algos.dppo.config import RESUMABLE_CHANGES, FinetuneConfig
+from dmloco_algos.dppo.curriculum import FailureCurriculum
 from dmloco_algos.dppo.dppo import DPPO
 from dmloco_algos.dppo.policy import DenoisingNoise
 from dmloco_gym.evaluation import evaluate_transition
@@ -37,6 +38,7 @@ from dmloco_gym.wrappers import VectorFrameHistory
 CHECKPOINT = "checkpoint.zip"
 POLICY = "policy.pt"
 PROGRESS = "progress.jsonl"
+CURRICULUM = "curriculum.json"
 
 
 def gait_keeping_scales(scale: float) -> dict[str, float] | None:
@@ -46,21 +48,30 @@ def gait_keeping_scales(scale: float) -> dict[str, float] | None:
     return {"contact_schedule_force": scale, "contact_schedule_vel": scale}
 
 
-def make_training_env(config: FinetuneConfig, history_length: int) -> SB3VecEnv:
-    """The finetuning env: the transition-mix task, tracking reward, falls terminate, SAME_STEP autoreset."""
+def make_training_task(config: FinetuneConfig) -> TransitionMixTask:
+    """The finetuning task: gait switches at random times and forward speeds, velocity episodes beside."""
+    return TransitionMixTask(
+        velocity_share=config.velocity_share,
+        first_switch=config.first_switch,
+        second_switch_share=config.second_switch_share,
+        second_gap=config.second_gap,
+        speed_range=config.speed_range,
+    )
+
+
+def make_training_env(config: FinetuneConfig, history_length: int, task: TransitionMixTask | None = None) -> SB3VecEnv:
+    """The finetuning env: the transition-mix task, tracking reward, falls terminate, SAME_STEP autoreset.
+
+    :param task: the task object the env draws its goals from (``None``: :func:`make_training_task`);
+        a curriculum changes its cell weights between iterations.
+    """
     env = gym.make_vec(
         env_id("multigait"),
         num_envs=config.num_envs,
         vectorization_mode="vector_entry_point",
         autoreset_mode="SameStep",
         max_episode_steps=config.n_steps,
-        task=TransitionMixTask(
-            velocity_share=config.velocity_share,
-            first_switch=config.first_switch,
-            second_switch_share=config.second_switch_share,
-            second_gap=config.second_gap,
-            speed_range=config.speed_range,
-        ),
+        task=task if task is not None else make_training_task(config),
         reward="tracking",
         reward_scales=gait_keeping_scales(config.gait_keeping),
         randomize=config.randomize,
@@ -145,9 +156,18 @@ def export_policy(model: DPPO, pretrained: DiffusionPolicy) -> DiffusionPolicy:
 class FinetuneCallback(BaseCallback):
     """Checkpoints, the progress log, the periodic evaluation and the progress bar of a run."""
 
-    def __init__(self, run_dir: Path, config: FinetuneConfig, pretrained: DiffusionPolicy, bar: Any = None) -> None:
+    def __init__(
+        self,
+        run_dir: Path,
+        config: FinetuneConfig,
+        pretrained: DiffusionPolicy,
+        bar: Any = None,
+        curriculum: FailureCurriculum | None = None,
+        task: TransitionMixTask | None = None,
+    ) -> None:
         super().__init__()
         self.run_dir, self.config, self.pretrained, self.bar = run_dir, config, pretrained, bar
+        self.curriculum, self.task = curriculum, task
         self.started = time.time()
         self.wall_before = 0.0
 
@@ -157,11 +177,15 @@ class FinetuneCallback(BaseCallback):
     def _on_rollout_start(self) -> None:
         model: DPPO = self.model
         if model.iteration and model.iteration % self.config.checkpoint_every == 0:
-            save_checkpoint(model, self.run_dir, self.wall_time())
+            save_checkpoint(model, self.run_dir, self.wall_time(), self.curriculum)
 
     def _on_rollout_end(self) -> None:
         model: DPPO = self.model
         row = {"iteration": model.iteration, "timesteps": model.num_timesteps, **model.rollout_stats}
+        if self.curriculum is not None:
+            self.curriculum.update(self.locals["episodes"].transitions)
+            self.curriculum.steer(self.task)
+            row["curriculum_max_fall_rate"] = round(float(self.curriculum.fall_rates.max()), 4)
         if self.config.eval_every and model.iteration % self.config.eval_every == 0:
             row["eval_transition_success_1.0"] = self.evaluate()
             model.logger.record("eval/transition_success_1.0", row["eval_transition_success_1.0"])
@@ -188,14 +212,16 @@ class FinetuneCallback(BaseCallback):
         return self.wall_before + time.time() - self.started
 
 
-def save_checkpoint(model: DPPO, run_dir: Path, wall_time_s: float) -> Path:
-    """Write the model (networks, optimizers, reward scale, counters) and the wall time atomically."""
+def save_checkpoint(model: DPPO, run_dir: Path, wall_time_s: float, curriculum: FailureCurriculum | None = None) -> Path:
+    """Write the model (networks, optimizers, reward scale, counters), the curriculum and the wall time atomically."""
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as handle:
             model.save(handle)
 
     path = atomic_write(run_dir / CHECKPOINT, write)
+    if curriculum is not None:
+        atomic_write_json(run_dir / CURRICULUM, curriculum.state_dict())
     atomic_write_json(
         run_dir / "state.json",
         {"iteration": model.iteration, "timesteps": model.num_timesteps, "wall_time_s": round(wall_time_s, 1)},
@@ -217,6 +243,18 @@ def _checked_config(run_dir: Path, config: FinetuneConfig, resume: bool) -> None
     atomic_write_json(path, asdict(config))
 
 
+def _curriculum(config: FinetuneConfig, run_dir: Path, resume: bool) -> FailureCurriculum | None:
+    """The run's failure curriculum (``None`` when off): fresh, or the checkpointed one on ``--resume``."""
+    if not config.curriculum:
+        return None
+    path = run_dir / CURRICULUM
+    if resume and (run_dir / CHECKPOINT).exists():
+        if not path.exists():
+            raise ValueError(f"--resume of a curriculum run, but {path} is missing (the checkpoint has no curriculum)")
+        return FailureCurriculum.from_state_dict(json.loads(path.read_text()))
+    return FailureCurriculum(config.speed_range, floor=config.curriculum_floor, decay=config.curriculum_decay)
+
+
 def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, progress: bool = True) -> Path:
     """Run (or resume) DPPO finetuning; returns the exported ``policy.pt``."""
     from tqdm import tqdm
@@ -225,7 +263,11 @@ def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, 
     run_dir.mkdir(parents=True, exist_ok=True)
     _checked_config(run_dir, config, resume)
     pretrained = pretrained_diffusion_policy(config.policy)
-    env = make_training_env(config, pretrained.layout.history_length)
+    task = make_training_task(config)
+    env = make_training_env(config, pretrained.layout.history_length, task)
+    curriculum = _curriculum(config, run_dir, resume)
+    if curriculum is not None:
+        curriculum.steer(task)
     checkpoint = run_dir / CHECKPOINT
     wall_before = 0.0
     if resume and checkpoint.exists():
@@ -239,12 +281,12 @@ def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, 
         model = build_model(config, env, pretrained, str(run_dir / "tb"))
     remaining = config.timesteps - model.num_timesteps
     bar = tqdm(total=config.timesteps, initial=model.num_timesteps, desc="finetune", unit="step", disable=not progress)
-    callback = FinetuneCallback(run_dir, config, pretrained, bar)
+    callback = FinetuneCallback(run_dir, config, pretrained, bar, curriculum, task)
     callback.wall_before = wall_before
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name="dppo")
     bar.close()
-    save_checkpoint(model, run_dir, callback.wall_time())
+    save_checkpoint(model, run_dir, callback.wall_time(), curriculum)
     policy = export_policy(model, pretrained)
     metadata = {"finetuned_from": config.policy, "timesteps": model.num_timesteps, "iterations": model.iteration}
     env.close()

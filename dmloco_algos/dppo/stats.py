@@ -45,31 +45,47 @@ class UpdateStats:
 
 
 class EpisodeTally:
-    """Success of the rollout's episodes: no fall; and, for episodes whose gait changed, no fall after the change."""
+    """Success of the rollout's episodes: no fall; and, for episodes whose gait changed, no fall after the change.
+
+    :attr:`transitions` lists every ended episode as ``(first gait, second gait, forward speed, fell)``,
+    the second gait -1 when the gait never changed (what :class:`FailureCurriculum` counts).
+    """
 
     def __init__(self, num_envs: int) -> None:
         self.gait = np.zeros(num_envs, dtype=np.int64)
+        self.first = np.zeros(num_envs, dtype=np.int64)
+        self.second = np.full(num_envs, -1, dtype=np.int64)
+        self.speed = np.zeros(num_envs)
         self.switched = np.zeros(num_envs, dtype=bool)
         self.returns = np.zeros(num_envs)
         self.ended: list[tuple[bool, bool, float]] = []
+        self.transitions: list[tuple[int, int, float, bool]] = []
 
     @staticmethod
-    def _gait(obs: dict[str, np.ndarray]) -> np.ndarray:
-        return split_goal(obs["goal"][:, -1])[1]
+    def _goal(obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        return split_goal(obs["goal"][:, -1])
+
+    def _begin(self, obs: dict[str, np.ndarray], rows: np.ndarray | slice) -> None:
+        command, gait = self._goal(obs)
+        self.first[rows], self.speed[rows] = gait[rows], command[rows, 0]
+        self.second[rows] = -1
+        self.switched[rows] = False
+        self.returns[rows] = 0.0
 
     def start(self, obs: dict[str, np.ndarray]) -> None:
-        self.gait = self._gait(obs)
-        self.switched[:] = False
-        self.returns[:] = 0.0
+        self.gait = self._goal(obs)[1]
+        self._begin(obs, slice(None))
 
     def step(self, obs: dict[str, np.ndarray], reward: np.ndarray, fell: np.ndarray, done: np.ndarray) -> None:
-        gait = self._gait(obs)
+        gait = self._goal(obs)[1]
         self.returns += reward
-        self.switched |= (gait != self.gait) & ~done
+        changed = (gait != self.gait) & ~done
+        self.second[changed & ~self.switched] = gait[changed & ~self.switched]
+        self.switched |= changed
         for i in np.flatnonzero(done):
             self.ended.append((bool(fell[i]), bool(self.switched[i]), float(self.returns[i])))
-        self.switched[done] = False
-        self.returns[done] = 0.0
+            self.transitions.append((int(self.first[i]), int(self.second[i]), float(self.speed[i]), bool(fell[i])))
+        self._begin(obs, done)
         self.gait = gait
 
     def summary(self) -> dict[str, float]:
