@@ -76,6 +76,17 @@ def test_flat_graph_equals_the_policy_arithmetic(policy):
     assert (flat - reference).abs().max() <= 1e-5
 
 
+def test_every_group_norm_affine_is_folded_into_its_layer_norm(artifact):
+    import onnx
+
+    from dmloco_algos.deploy.onnx_passes import fold_group_norm_affine
+
+    model = onnx.load(str(artifact / "policy.onnx"))
+    norms = [node for node in model.graph.node if node.op_type == "LayerNormalization"]
+    assert norms and all(node.input[1].endswith("_folded_scale") for node in norms)
+    assert fold_group_norm_affine(model) == 0  # nothing left to fold; parity is checked at export
+
+
 def test_registry_loads_an_artifact_folder_as_a_batch_policy(artifact):
     batch = load_policy(str(artifact))
     assert batch.history_length == 4 and not batch.privileged_obs

@@ -112,8 +112,10 @@ def write_onnx(chain: nn.Module, example: Example, path: Path) -> Path:
     The TorchScript-based exporter where it works: on :class:`~dmloco_algos.deploy.graph.FlatChain`
     it gives the leanest graph measured (fewer nodes than the torch.export-based exporter's, which
     also took ~80 s instead of ~5 s on this project's loaded 2-core machine), and on the 1-D UNet's
-    own code at Ta = 1. Everything else (action chunks, Ta > 1, run real convolutions on trimmed
-    kernels that the TorchScript exporter cannot type; other denoisers) takes the torch.export-based one.
+    own code at Ta = 1, after which each GroupNorm's affine is folded into its LayerNormalization
+    (:mod:`dmloco_algos.deploy.onnx_passes`: two nodes fewer per GroupNorm). Everything else
+    (action chunks, Ta > 1, run real convolutions on trimmed kernels that the TorchScript exporter
+    cannot type; other denoisers) takes the torch.export-based one.
     """
     import warnings
 
@@ -147,7 +149,19 @@ def write_onnx(chain: nn.Module, example: Example, path: Path) -> Path:
             dynamo=False,
             dynamic_axes={"state": batch, "goal": batch, "action": batch},
         )
+    _fold_in_place(path)
     return path
+
+
+def _fold_in_place(path: Path) -> None:
+    """Apply :func:`~dmloco_algos.deploy.onnx_passes.fold_group_norm_affine` to the file (export checks parity after)."""
+    import onnx
+
+    from dmloco_algos.deploy.onnx_passes import fold_group_norm_affine
+
+    model = onnx.load(str(path))
+    if fold_group_norm_affine(model):
+        onnx.save(model, str(path))
 
 
 def _torchscript_exports(chain: nn.Module) -> bool:
