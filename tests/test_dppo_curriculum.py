@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from test_dppo_finetune import TINY as FINETUNE_TINY
 
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_algos.dppo.config import FinetuneConfig
@@ -19,7 +20,9 @@ from dmloco_gym.tasks import TransitionMixTask, transition_cells
 
 def test_fall_rates_are_the_smoothed_decayed_counts_and_weights_are_floored():
     curriculum = FailureCurriculum((0.1, 1.0), floor=0.05, decay=0.5)
-    curriculum.update([(0, 1, 0.95, True), (0, 1, 0.9, True), (2, 3, 0.2, False), (1, 1, 0.5, True), (0, -1, 0.5, True)])
+    curriculum.update(
+        [(0, 1, 0.95, True), (0, 1, 0.9, True), (2, 3, 0.2, False), (1, 1, 0.5, True), (0, -1, 0.5, True)]
+    )
     fast = curriculum.cell(0, 1, 0.95)
     slow = curriculum.cell(2, 3, 0.2)
     assert fast == transition_cells(3).index((0, 1, 2)) and slow == transition_cells(3).index((2, 3, 0))
@@ -61,19 +64,8 @@ def test_the_tally_records_each_episodes_first_and_second_gait_speed_and_fall():
     assert tally.first.tolist() == [1, 0] and tally.second.tolist() == [-1, -1]
 
 
-TINY = dict(
-    num_envs=2,
-    n_steps=4,
-    batch_size=16,
-    n_epochs=1,
-    n_critic_warmup_itr=1,
-    eval_every=0,
-    checkpoint_every=1,
-    train_threads=1,
-    velocity_share=0.0,
-    first_switch=(0.02, 0.04),
-    curriculum=True,
-)
+TINY = {**FINETUNE_TINY, "velocity_share": 0.0, "first_switch": (0.02, 0.04), "curriculum": True}
+"""The finetune tests' tiny run, every episode a transition that switches within its 4 steps."""
 
 
 def test_a_curriculum_run_resumes_exactly_and_checkpoints_its_counts(tmp_path):

@@ -79,8 +79,13 @@ def fold_group_norm_affine(model: onnx.ModelProto) -> int:
         groups = gamma.shape[0] // size
         new_scale = (gamma.reshape(groups, size) * scale).astype(np.float32)
         new_bias = (beta.reshape(groups, size) + gamma.reshape(groups, size) * bias).astype(np.float32)
-        names = (f"{node.name or 'layer_norm'}_{index}_folded_scale", f"{node.name or 'layer_norm'}_{index}_folded_bias")
-        graph.initializer.extend([numpy_helper.from_array(new_scale, names[0]), numpy_helper.from_array(new_bias, names[1])])
+        names = (
+            f"{node.name or 'layer_norm'}_{index}_folded_scale",
+            f"{node.name or 'layer_norm'}_{index}_folded_bias",
+        )
+        graph.initializer.extend(
+            [numpy_helper.from_array(new_scale, names[0]), numpy_helper.from_array(new_bias, names[1])]
+        )
         node.input[1], node.input[2] = names
         reshape.output[0] = add.output[0]
         removed.update({id(mul), id(add)})

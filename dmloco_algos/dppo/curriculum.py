@@ -96,5 +96,7 @@ class FailureCurriculum:
         curriculum.episodes = np.asarray(state["episodes"], dtype=np.float64)
         curriculum.falls = np.asarray(state["falls"], dtype=np.float64)
         if curriculum.episodes.shape != (len(curriculum.cells),) or curriculum.falls.shape != curriculum.episodes.shape:
-            raise ValueError(f"curriculum state has {curriculum.episodes.shape} counts; expected {len(curriculum.cells)}")
+            raise ValueError(
+                f"curriculum state has {curriculum.episodes.shape} counts; expected {len(curriculum.cells)}"
+            )
         return curriculum

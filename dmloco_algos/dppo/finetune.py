@@ -212,7 +212,9 @@ class FinetuneCallback(BaseCallback):
         return self.wall_before + time.time() - self.started
 
 
-def save_checkpoint(model: DPPO, run_dir: Path, wall_time_s: float, curriculum: FailureCurriculum | None = None) -> Path:
+def save_checkpoint(
+    model: DPPO, run_dir: Path, wall_time_s: float, curriculum: FailureCurriculum | None = None
+) -> Path:
     """Write the model (networks, optimizers, reward scale, counters), the curriculum and the wall time atomically."""
 
     def write(tmp: str) -> None:
