@@ -263,7 +263,7 @@ class TransitionMixTask(Task):
             return first, _other_gait(rng, first), speed
         weights = check_cell_weights(self.cell_weights, self.speed_bins)
         first, second, bin_ = transition_cells(self.speed_bins)[int(rng.choice(len(weights), p=weights))]
-        edges = np.linspace(*self.speed_range, self.speed_bins + 1)
+        edges = speed_bin_edges(self.speed_range, self.speed_bins)
         return first, second, float(rng.uniform(edges[bin_], edges[bin_ + 1]))
 
     def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
@@ -284,6 +284,19 @@ def transition_cells(speed_bins: int) -> list[tuple[int, int, int]]:
     for every ordered pair of different gaits and every speed bin, in a fixed order."""
     gaits = range(len(GAITS))
     return [(a, b, k) for a in gaits for b in gaits if a != b for k in range(speed_bins)]
+
+
+def speed_bin_edges(speed_range: Sequence[float], speed_bins: int) -> np.ndarray:
+    """The ``speed_bins + 1`` edges of the equal speed bins of ``speed_range`` (m/s)."""
+    return np.linspace(float(speed_range[0]), float(speed_range[1]), speed_bins + 1)
+
+
+def speed_bin(speed: float, speed_range: Sequence[float], speed_bins: int) -> int | None:
+    """The bin of ``speed`` among :func:`speed_bin_edges` (the top edge in the last bin), ``None`` off the range."""
+    edges = speed_bin_edges(speed_range, speed_bins)
+    if not edges[0] - 1e-6 <= speed <= edges[-1] + 1e-6:
+        return None
+    return int(np.clip(np.searchsorted(edges, speed, side="right") - 1, 0, speed_bins - 1))
 
 
 def check_cell_weights(weights: Sequence[float], speed_bins: int) -> np.ndarray:

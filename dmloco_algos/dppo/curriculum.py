@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from dmloco_gym.tasks import TransitionMixTask, transition_cells
+from dmloco_gym.tasks import TransitionMixTask, speed_bin, transition_cells
 
 
 class FailureCurriculum:
@@ -43,11 +43,9 @@ class FailureCurriculum:
 
     def cell(self, first: int, second: int, speed: float) -> int | None:
         """The index of a transition episode's cell (``None`` if it is not one: no switch, or off the range)."""
-        low, high = self.speed_range
-        if first == second or second < 0 or not low - 1e-6 <= speed <= high + 1e-6:
+        bin_ = speed_bin(speed, self.speed_range, self.speed_bins)
+        if first == second or second < 0 or bin_ is None:
             return None
-        width = (high - low) / self.speed_bins
-        bin_ = min(self.speed_bins - 1, int((speed - low) / width)) if width > 0 else 0
         return self._index[(first, second, bin_)]
 
     def update(self, episodes: Iterable[tuple[int, int, float, bool]]) -> None:
