@@ -48,6 +48,19 @@ def test_steer_sets_the_task_weights_and_refuses_other_cells():
         FailureCurriculum((0.1, 1.0), floor=0.0)
 
 
+def test_the_configs_speed_bins_shape_both_the_task_and_the_curriculum(tmp_path):
+    from dmloco_algos.dppo.finetune import _curriculum, make_training_task
+
+    config = FinetuneConfig(curriculum=True, curriculum_speed_bins=5)
+    task, curriculum = make_training_task(config), _curriculum(config, tmp_path, resume=False)
+    curriculum.steer(task)
+    assert task.speed_bins == curriculum.speed_bins == 5 and len(task.cell_weights) == 12 * 5
+    assert curriculum.cell(0, 1, 0.95) == transition_cells(5).index((0, 1, 4))
+    assert curriculum.cell(0, 1, 0.75) == transition_cells(5).index((0, 1, 3))  # 0.64-0.82 m/s
+    with pytest.raises(ValueError, match="curriculum_speed_bins=0"):
+        FinetuneConfig(curriculum_speed_bins=0)
+
+
 def _obs(gaits, speeds):
     goals = np.stack([make_goal(s, 0.0, 0.0, GAITS[g]) for g, s in zip(gaits, speeds)])
     return {"goal": goals[:, None, :]}

@@ -49,6 +49,8 @@ class FinetuneConfig:
         rate in the training rollouts) instead of uniformly.
     :param curriculum_floor: the curriculum's smallest cell weight.
     :param curriculum_decay: the curriculum's forgetting factor per iteration.
+    :param curriculum_speed_bins: equal bins of ``speed_range`` per gait pair in the curriculum's
+        cells (3: a cell is a third of the range; more bins single out the fastest speeds).
     :param first_switch: window of the first gait switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch.
     :param second_gap: window of the time from the first switch to the second, seconds.
@@ -86,6 +88,7 @@ class FinetuneConfig:
     curriculum: bool = False
     curriculum_floor: float = 0.05
     curriculum_decay: float = 0.8
+    curriculum_speed_bins: int = 3
     first_switch: tuple[float, float] = (2.0, 3.0)
     second_switch_share: float = 0.5
     second_gap: tuple[float, float] = (1.0, 2.0)
@@ -108,7 +111,7 @@ class FinetuneConfig:
             )
         if not self.gait_keeping <= 0.0:
             raise ValueError(f"gait_keeping={self.gait_keeping} must be <= 0 (it scales a penalty)")
-        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs", "checkpoint_every"):
+        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs", "checkpoint_every", "curriculum_speed_bins"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
         for name in ("seed", "eval_seed"):

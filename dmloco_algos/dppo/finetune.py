@@ -56,6 +56,7 @@ def make_training_task(config: FinetuneConfig) -> TransitionMixTask:
         second_switch_share=config.second_switch_share,
         second_gap=config.second_gap,
         speed_range=config.speed_range,
+        speed_bins=config.curriculum_speed_bins,
     )
 
 
@@ -254,7 +255,9 @@ def _curriculum(config: FinetuneConfig, run_dir: Path, resume: bool) -> FailureC
         if not path.exists():
             raise ValueError(f"--resume of a curriculum run, but {path} is missing (the checkpoint has no curriculum)")
         return FailureCurriculum.from_state_dict(json.loads(path.read_text()))
-    return FailureCurriculum(config.speed_range, floor=config.curriculum_floor, decay=config.curriculum_decay)
+    return FailureCurriculum(
+        config.speed_range, config.curriculum_speed_bins, floor=config.curriculum_floor, decay=config.curriculum_decay
+    )
 
 
 def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, progress: bool = True) -> Path:
