@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from dmloco_algos.language import STOP_GOAL, LanguageGoal, LanguageGoalEncoder  # noqa: E402
-from dmloco_gym.language import load_corpus  # noqa: E402
+from dmloco_gym.language import CATEGORIES, load_corpus  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 HANDWRITTEN = ROOT / "datasets" / "instructions" / "handwritten.tsv"
@@ -49,12 +49,15 @@ class LaterSet:
 
     :param pre_fix: its first (untuned) v2/v1 scores and v2 flag counts, when the reader was since
         fixed for what it revealed; ``None`` while it is untuned.
+    :param first: its first scoring, when the encoder or the reader changed since for reasons of
+        their own (not for what this set showed): ``(label, scores)`` in the ``pre_fix`` layout.
     """
 
     stem: str
     label: str
     intro: str
     pre_fix: dict | None = None
+    first: tuple[str, dict] | None = None
 
 
 HELDOUT2_PRE_FIX = {
@@ -67,6 +70,16 @@ HELDOUT2_PRE_FIX = {
 """The second held-out set's first scoring (untuned, commit 587016d), before the reader was fixed for the
 failure kinds it showed (leg-group descriptions, ``not X but Y``, English words taken for typos, several
 bare numbers, the sign of far out-of-range turns, unknown gaits named with ``gait``)."""
+HELDOUT3_FIRST = {
+    "v2": {"n": 240, "gait_accuracy": 236 / 240, "fully_right": 228 / 240, "mae_vx": 0.008552, "mae_vy": 0.012076,
+           "mae_wz": 0.000005},
+    "v1": {"n": 240, "gait_accuracy": 202 / 240, "fully_right": 125 / 240, "mae_vx": 0.079144, "mae_vy": 0.048190,
+           "mae_wz": 0.027996},
+    "flagged_v2": {"clamped": (15, 15), "contradiction": (15, 15), "non_finite": (15, 15), "unknown_gait": (13, 15)},
+}  # fmt: skip
+"""The third held-out set's first scoring (commit c61337f: the encoder trained on the corpus before its
+categories, the reader of e187202). The encoder was retrained since on the corpus with categories, and the
+reader changed for failures of the generated test split; nothing was changed for what this set showed."""
 LATER_SETS: tuple[LaterSet, ...] = (
     LaterSet(
         "heldout2",
@@ -81,6 +94,7 @@ LATER_SETS: tuple[LaterSet, ...] = (
         "written by someone who read neither the rules, the earlier sets nor the corpus, after the fixes for the "
         "second set were committed (e187202); first scored after that commit and not used to change the reader: "
         "these are untuned figures.",
+        first=("first scoring (encoder before the corpus categories, reader of e187202)", HELDOUT3_FIRST),
     ),
 )
 """The later held-out sets, in the order written."""
@@ -185,6 +199,16 @@ def score(results: list, gaits: list[str], velocity: np.ndarray) -> dict[str, fl
     }
 
 
+def score_test_categories(test: list, decoded: list) -> dict[str, dict]:
+    """Scores of the generated test split per :data:`~dmloco_gym.language.CATEGORIES` (``plain``: none)."""
+    scores = {}
+    for category in ("plain", *CATEGORIES):
+        index = [i for i, row in enumerate(test) if category in (row.categories or ("plain",))]
+        velocity = np.array([(test[i].vx, test[i].vy, test[i].wz) for i in index]).reshape(-1, 3)
+        scores[category] = score([decoded[i] for i in index], [test[i].gait for i in index], velocity)
+    return scores
+
+
 def score_cases(encoder: LanguageGoalEncoder, cases: list[Case]) -> tuple[dict, dict[str, list]]:
     """v2 and v1 scores of ``cases``, overall and per category, and the decoded results of each."""
     texts, gaits = [c.text for c in cases], [c.gait for c in cases]
@@ -261,7 +285,7 @@ def main() -> None:
     torch.set_num_threads(1)
     encoder = LanguageGoalEncoder.pretrained()
     cases = load_cases()
-    report: dict = {"test_split": {}}
+    report: dict = {"test_split": {}, "test_split_categories": {}}
     report["handwritten"], results = score_cases(encoder, cases)
     categories = list(dict.fromkeys(c.category for c in cases))
     flagged_rows = read_tsv(FLAGGED)
@@ -280,6 +304,7 @@ def main() -> None:
     test_texts, test_gaits = [i.text for i in test], [i.gait for i in test]
     for version, decoded in (("v2", encoder.interpret_batch(test_texts)), ("v1", v1_results(encoder, test_texts))):
         report["test_split"][version] = score(decoded, test_gaits, test_velocity)
+        report["test_split_categories"][version] = score_test_categories(test, decoded)
     report["decode_time_ms"] = decode_times(encoder, [c.text for c in cases + heldout.cases])
     report["decode_ms_one_thread"] = next(iter(report["decode_time_ms"].values()))["median"]
     report["heldout_pre_fix"] = HELDOUT_PRE_FIX
@@ -389,6 +414,8 @@ def later_lines(later: LaterSet, scored: ScoredHeldOut, ordinal: str) -> list[st
     lines += [_both_row("**all**", scored.scores["v2"]["all"], scored.scores["v1"]["all"])]
     if later.pre_fix:
         lines += [_both_row("all, before the fixes (untuned)", later.pre_fix["v2"], later.pre_fix["v1"])]
+    if later.first:
+        lines += [_both_row(f"all, {later.first[0]}", later.first[1]["v2"], later.first[1]["v1"])]
     lines += [
         "",
         f"## Flagged cases, {later.label}",
@@ -400,10 +427,12 @@ def later_lines(later: LaterSet, scored: ScoredHeldOut, ordinal: str) -> list[st
     ]
     for kind, m in (*scored.flag_scores["v2"].items(), ("**all**", _flag_total(scored.flag_scores["v2"]))):
         lines.append(f"| {kind} | {m['n']} | {m['flagged']} | {m['flag_matches']} |")
-    if later.pre_fix:
-        before = later.pre_fix["flagged_v2"]
+    earlier = [("Before the fixes (untuned)", later.pre_fix)] if later.pre_fix else []
+    earlier += [(f"At its {later.first[0]}", later.first[1])] if later.first else []
+    for label, scores in earlier:
+        before = scores["flagged_v2"]
         hits, total = sum(h for h, _ in before.values()), sum(n for _, n in before.values())
-        lines += ["", f"Before the fixes (untuned), v2 flagged {hits}/{total} with the expected flag: "
+        lines += ["", f"{label}, v2 flagged {hits}/{total} with the expected flag: "
                   + ", ".join(f"{kind} {h}/{n}" for kind, (h, n) in before.items()) + "."]  # fmt: skip
     lines += [
         "",
@@ -469,6 +498,11 @@ def write_report(
     lines += ["## Generated test split (`dmloco_gym/language/data/test.jsonl`)", "",
               "| decoding | n | gait % | fully right % | MAE vx / vy / wz |", "|---|---|---|---|---|",
               _row("v2", split["v2"]), _row("v1", split["v1"]), "",
+              "By category (`Instruction.categories`; an instruction may be in several, `plain` is in none):", "",
+              "| category | n | v2 gait % | v2 fully right % | v2 MAE vx / vy / wz | v1 gait % | v1 fully right % | "
+              "v1 MAE vx / vy / wz |", "|---|---|---|---|---|---|---|---|",
+              *(_both_row(c, m, report["test_split_categories"]["v1"][c])
+                for c, m in report["test_split_categories"]["v2"].items()), "",
               "## Decode time", "",
               f"One instruction per call on one thread (`torch.set_num_threads(1)`), over the hand-written and "
               f"held-out sets, {TIMING_REPEATS} passes, the decoders interleaved per instruction so all see the same "
@@ -487,7 +521,7 @@ def write_report(
         for version in scores.values():
             for block in (version["all"], *version["categories"].values()):
                 block.pop("right", None)
-    for block in report["test_split"].values():
+    for block in (*report["test_split"].values(), *(m for v in report["test_split_categories"].values() for m in v.values())):
         block.pop("right", None)
     OUT_JSON.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     print("\n".join(lines))

@@ -22,7 +22,10 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
+import torch  # noqa: E402
+
 from dmloco_algos.common.config_cli import add_config_arguments, config_from_args  # noqa: E402
+from dmloco_algos.common.manifest import is_shipped_path, record_artifact  # noqa: E402
 from dmloco_algos.language import (  # noqa: E402
     CLASSES,
     PRETRAINED_PATH,
@@ -158,6 +161,32 @@ def write_report(args: Args, training: EncoderTrainConfig, full: dict, ablations
     return markdown, json_path
 
 
+def record_shipped_encoder(args: Args, training: EncoderTrainConfig, shipped: EncoderConfig, full: dict) -> dict | None:
+    """Record the trained encoder in the artifact manifest when it was written into the package assets."""
+    if not is_shipped_path(args.out_path):
+        return None
+    return record_artifact(
+        "language-encoder",
+        args.out_path,
+        kind="dmloco-language-encoder",
+        steps=None,
+        wall_time_s=full["train_seconds"],
+        command="python examples/train_language_encoder.py",
+        ship_command=f"dmloco train-language --out {os.path.relpath(args.out_path)}",
+        format_version=torch.load(args.out_path, map_location="cpu", weights_only=False)["format_version"],
+        epochs=training.epochs,
+        source="examples/results/language_encoder.json (args); wall_time_s is the shipped head's training time",
+        config={
+            **dataclasses.asdict(training),
+            "hidden": shipped.hidden,
+            "window": shipped.window,
+            "ablations": args.ablations,
+            "threads": args.threads,
+        },
+        evaluation={split: {k: v for k, v in full[split].items() if k != "confusion"} for split in ("val", "test")},
+    )
+
+
 def main() -> None:
     args, training, shipped = parse_args()
     configure_cpu(args.threads)
@@ -170,6 +199,7 @@ def main() -> None:
         config = dataclasses.replace(shipped, **ABLATIONS[name][1])
         ablations[name] = train_language_encoder(config=config, **common)
     markdown, json_path = write_report(args, training, full, ablations)
+    record_shipped_encoder(args, training, shipped, full)
     print(markdown.read_text(encoding="utf-8"))
     print(f"wrote {args.out_path}, {markdown}, {json_path}")
     encoder = LanguageGoalEncoder.load(args.out_path)

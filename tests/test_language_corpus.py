@@ -97,6 +97,61 @@ def test_held_out_number_combos(corpus, held_split):
         assert number_form in train_numbers and unit_form in train_units
 
 
+def test_every_category_occurs_in_every_split_and_is_what_it_says(corpus):
+    from dmloco_gym.language import CATEGORIES
+    from dmloco_gym.language.templates import TYPO_WORDS, _misspellings
+    from dmloco_gym.language.vocabulary import AXIS_MAX, OTHER_UNITS
+
+    misspelt = {m.lower() for word in TYPO_WORDS for m in _misspellings(word)}
+
+    for split, rows in _by_split(corpus).items():
+        assert {c for i in rows for c in i.categories} == set(CATEGORIES), split
+    for instruction in corpus:
+        words = {w.strip(",.!?:;").lower() for w in instruction.text.split()}
+        combos = [f.split("+", 1) for f in instruction.combos]
+        categories = set(instruction.categories)
+        assert ("units" in categories) == any(unit in OTHER_UNITS for _, unit in combos), instruction
+        assert ("numbers" in categories) == any(number == "decimal_comma" for number, _ in combos), instruction
+        if "range" in categories:  # labelled at the edge of some axis' range
+            values = {"vx": instruction.vx, "vy": instruction.vy, "wz": instruction.wz}
+            assert any(abs(values[a]) == AXIS_MAX[a] for a in values), instruction
+        if "terse" in categories:
+            assert "=" in instruction.text or ":" in instruction.text or set(instruction.speed_forms) == {"structured"}
+        assert ("typos" in categories) == bool(words & misspelt), instruction
+
+
+def test_a_speed_beyond_the_range_is_labelled_at_its_edge():
+    import random
+
+    from dmloco_gym.language.units import parse_quantities
+    from dmloco_gym.language.vocabulary import AXIS_MAX, speed_phrase
+
+    rng, seen = random.Random(4), 0
+    for _ in range(3000):
+        axis = rng.choice(("vx", "vy", "wz"))
+        speed = speed_phrase(axis, "train", rng)
+        if speed.beyond_range:
+            seen += 1
+            (quantity,) = parse_quantities(speed.text)
+            assert quantity.value > AXIS_MAX[axis] and speed.magnitude == AXIS_MAX[axis], speed
+    assert seen > 50
+
+
+def test_a_misspelling_keeps_the_first_letter_and_is_no_vocabulary_word():
+    import random
+
+    from dmloco_gym.language.templates import TYPO_WORDS, misspell
+
+    rng = random.Random(0)
+    for _ in range(200):
+        text = misspell("trot forward while turning left", rng)
+        changed = [(a, b) for a, b in zip("trot forward while turning left".split(), text.split()) if a != b]
+        assert len(changed) == 1
+        before, after = changed[0]
+        assert after[0] == before[0] and after not in TYPO_WORDS and abs(len(after) - len(before)) <= 1
+    assert misspell("stand still", rng) is None
+
+
 def test_vague_speeds_are_clamped_to_the_axis():
     assert vague_speed("slowly", "vx") == 0.3
     assert vague_speed("at full speed", "vx") == 1.0

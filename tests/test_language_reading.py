@@ -78,7 +78,9 @@ def test_formatting_is_normalized(text, expected):
         ("trot forward at 0.5 m/s, no wait, pace forward at 0.5 m/s", "pace forward at 0.5 m/s"),
         ("go forward at 0.3 m/s, not backwards", "go forward at 0.3 m/s"),
         ("move forward with diagonal legs together", "move forward trotting"),
-        ("trot forward at 2 km/h", "trot forward at 0.5556 m/s"),
+        ("trot forward at 0.5 knots", "trot forward at 0.2572 m/s"),
+        ("trot forward at 2 km/h", "trot forward at 2 km/h"),  # km/h is in the corpus' language
+        ("trot forward at 0,5 m/s", "trot forward at 0.5 m/s"),
         ("run at 0.6 m/s", "go forward at 0.6 m/s"),
         ("turn counter-clockwise right now while trotting", "turn counter-clockwise right now while trotting"),
     ],
@@ -124,6 +126,18 @@ def test_structured_commands_are_read_exactly():
     assert read_instruction("gait=trot, vx=0.3, vy=-0.2, wz=0.1").structured == (0.3, -0.2, 0.1, "trot")
     assert read_instruction("mode: pronk; speed: 0.3").structured == (0.3, 0.0, 0.0, "pronk")
     assert read_instruction("pronk mode: forward at 0.5 m/s").structured is None
+
+
+def test_structured_commands_allow_end_punctuation_and_a_misspelt_gait():
+    assert read_instruction("Mode trot speed=-0.45!").structured == (-0.45, 0.0, 0.0, "trot")
+    assert read_instruction("mode pacnig omega=0.25").structured == (0.0, 0.0, 0.25, "pace")
+    assert read_instruction("gait=gallop vx=0.3").flag == "unknown_gait"  # a typo is never of an unknown gait
+
+
+def test_feet_in_a_speed_unit_are_no_leg_group():
+    reading = read_instruction("amble backward at one point four feet per second")
+    assert reading.flag is None, reading.reason
+    assert "pronking" not in reading.text and "pacing" not in reading.text
 
 
 # ---- regressions of the held-out check (issue 15); sentences of their own, not rows of the held-out files ----
@@ -186,6 +200,8 @@ def test_a_no_before_a_word_negates_it_and_before_a_comma_corrects(text, read_as
         ("actually, pronk forward at 0.3 m/s", "pronk forward at 0.3 m/s"),
         ("forget pacing, trot left", "trot left"),
         ("forget about the spin, go backward at 0.2 m/s", "go backward at 0.2 m/s"),
+        ("never mind bounding, pronk forward at 0.4 m/s", "pronk forward at 0.4 m/s"),
+        ("pace left, never mind, trot left", "trot left"),
     ],
 )
 def test_correction_phrasings_keep_only_the_correction(text, read_as):

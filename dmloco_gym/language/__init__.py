@@ -15,6 +15,7 @@ Modules, in the order they build on each other:
 """
 
 from dmloco_gym.language.corpus import (
+    CATEGORIES,
     CORPUS_SEED,
     CORPUS_SIZE,
     SPLITS,
@@ -36,6 +37,7 @@ from dmloco_gym.language.vocabulary import (
 )
 
 __all__ = [
+    "CATEGORIES",
     "CORES",
     "CORPUS_DIR",
     "CORPUS_SEED",

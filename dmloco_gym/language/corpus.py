@@ -41,8 +41,17 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from dmloco_gym.gaits import GAITS, make_goal, validate_command
-from dmloco_gym.language.templates import LEAD_INS, draw_frame, draw_motion, fill_gait, fill_motion, finish_sentence
-from dmloco_gym.language.vocabulary import DEFAULT_GAIT, SUFFIXES
+from dmloco_gym.language.templates import (
+    LEAD_INS,
+    draw_frame,
+    draw_motion,
+    fill_gait,
+    fill_motion,
+    fill_structured,
+    finish_sentence,
+    misspell,
+)
+from dmloco_gym.language.vocabulary import DEFAULT_GAIT, OTHER_UNITS, SUFFIXES, TYPO_SHARE
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 CORPUS_SIZE: int = 6000
@@ -53,6 +62,20 @@ CORPUS_SEED: int = 0
 DISTRACTOR_RATIO: int = 4
 """One distractor is drawn per this many instructions (1,500 for the shipped corpus)."""
 SPLIT_FRACTIONS: dict[str, float] = {"train": 0.8, "val": 0.1, "test": 0.1}
+CATEGORY_NOTES: dict[str, str] = {
+    "units": "a speed in km/h, mph or ft/s",
+    "numbers": "a decimal comma (`0,5 m/s`)",
+    "negation": "a gait not wanted, then the one wanted (`don't trot, bound ... instead`, `never mind ...`)",
+    "description": "the gait named by its leg pattern (`with diagonal legs together`)",
+    "typos": "one gait or direction word misspelt (a letter dropped, doubled or swapped)",
+    "range": "a speed beyond the axis' range, labelled at the range's edge",
+    "terse": "key=value pairs (`gait=pace vx=0.4, wz=-0.1`)",
+    "compound": "two or more stated speeds",
+}
+"""What each instruction category is; the categories of the hand-written set
+(``datasets/instructions/handwritten.tsv``) bar ``plain`` and ``format``."""
+CATEGORIES: tuple[str, ...] = tuple(CATEGORY_NOTES)
+"""The categories an instruction may belong to (:attr:`Instruction.categories`)."""
 
 
 def distractor_count(instructions: int) -> int:
@@ -79,6 +102,7 @@ class Instruction:
     :param speed_forms: how each stated speed is written, in order: a combo
         (``"digits+m/s"``), ``"vague:<phrase>"`` or ``"unspecified"``.
     :param split: ``"train"``, ``"val"`` or ``"test"``.
+    :param categories: the :data:`CATEGORIES` it belongs to (none: a plain instruction).
     """
 
     text: str
@@ -89,6 +113,7 @@ class Instruction:
     template_id: str
     speed_forms: tuple[str, ...]
     split: str
+    categories: tuple[str, ...] = ()
 
     @property
     def goal(self) -> np.ndarray:
@@ -109,6 +134,7 @@ class Instruction:
         """Inverse of :meth:`to_json`."""
         fields = json.loads(line)
         fields["speed_forms"] = tuple(fields["speed_forms"])
+        fields["categories"] = tuple(fields.get("categories", ()))
         return cls(**fields)
 
 
@@ -117,18 +143,35 @@ def _split_sizes(n: int) -> dict[str, int]:
     return {"train": train, "val": val, "test": n - train - val}
 
 
+def _speed_categories(forms: tuple[str, ...], beyond_range: bool) -> set[str]:
+    """The categories the written speeds make: ``units``, ``numbers``, ``range``, ``compound``."""
+    combos = [f.split("+", 1) for f in forms if "+" in f]
+    categories = {"units"} if any(unit in OTHER_UNITS for _, unit in combos) else set()
+    categories |= {"numbers"} if any(number == "decimal_comma" for number, _ in combos) else set()
+    categories |= {"range"} if beyond_range else set()
+    return categories | ({"compound"} if len([f for f in forms if f != "unspecified"]) >= 2 else set())
+
+
 def _make_instruction(split: str, rng: random.Random) -> Instruction:
     lead, core = draw_frame(split, rng)
     gait = rng.choice(GAITS) if core.names_gait else DEFAULT_GAIT
     motion = draw_motion(rng, verb_phrase="{vp}" in core.pattern)
-    motion_text, command, forms = fill_motion(motion, split, rng)
-    pattern = lead.pattern + core.pattern + rng.choice(SUFFIXES)
-    text = pattern.format(motion=motion_text, vp=motion_text, **fill_gait(gait, rng))
+    if "{kv}" in core.pattern:
+        motion_text, command, forms, beyond = (*fill_structured(motion, rng), False)
+    else:
+        motion_text, command, forms, beyond = fill_motion(motion, split, rng)
+    pattern = lead.pattern + core.pattern + ("" if "{kv}" in core.pattern else rng.choice(SUFFIXES))
+    text = pattern.format(motion=motion_text, vp=motion_text, kv=motion_text, **fill_gait(gait, rng))
     text = finish_sentence(text, question=lead.question, rng=rng)
+    categories = _speed_categories(forms, beyond) | ({core.category} if core.category else set())
+    misspelt = misspell(text, rng) if rng.random() < TYPO_SHARE else None
+    if misspelt is not None:
+        text, categories = misspelt, categories | {"typos"}
     values = validate_command((command["vx"], command["vy"], command["wz"]))
     vx, vy, wz = (round(float(v), 6) + 0.0 for v in values)  # + 0.0 turns -0.0 into 0.0
     template_id = f"{lead.id}+{core.id}/{motion.id}"
-    return Instruction(text, vx, vy, wz, gait, template_id, forms, split)
+    ordered = tuple(c for c in CATEGORIES if c in categories)
+    return Instruction(text, vx, vy, wz, gait, template_id, forms, split, ordered)
 
 
 def generate_corpus(seed: int = CORPUS_SEED, n: int = CORPUS_SIZE) -> list[Instruction]:

@@ -13,6 +13,8 @@ from pathlib import Path
 from dmloco_gym.gaits import GAITS, VX_RANGE, VY_RANGE, WZ_RANGE
 from dmloco_gym.io import atomic_write_text
 from dmloco_gym.language.corpus import (
+    CATEGORIES,
+    CATEGORY_NOTES,
     CORPUS_SEED,
     CORPUS_SIZE,
     SPLITS,
@@ -42,6 +44,9 @@ def _readme(corpus: Sequence[Instruction], distractors: Sequence[Distractor], se
     quoted = {s: ", ".join(f"{p.id} `{p.pattern.strip()}`" for p in parts[s]) for s in ("val", "test")}
     train_leads = sum(p.id.startswith("L") for p in parts["train"])
     vague = "\n".join(f"| {p} | {v:g} |" for p, v in VAGUE_SPEEDS.items())
+    categories = "\n".join(
+        f"| {c} | {CATEGORY_NOTES[c]} | {sum(c in i.categories for i in corpus)} |" for c in CATEGORIES
+    )
     held = "\n".join(f"   - {s}: " + ", ".join(f"`{c}`" for c in sorted(HELD_OUT_COMBOS[s])) for s in ("val", "test"))
     return (
         f"""# Locomotion instruction corpus
@@ -67,8 +72,10 @@ edit by hand, rerun that command instead. The shipped corpus is package data in
   - `gait`: one of {", ".join(GAITS)} (`{DEFAULT_GAIT}` when the text names no gait);
   - `template_id`: `<sentence frame>/<motion phrase>`;
   - `speed_forms`: how each stated speed is written, in text order: `<number form>+<unit
-    form>` (e.g. `decimal_words+rad/s`), `vague:<phrase>`, or `unspecified`;
-  - `split`.
+    form>` (e.g. `decimal_words+rad/s`), `vague:<phrase>`, `structured` (a key=value pair) or
+    `unspecified`;
+  - `split`;
+  - `categories`: which of the categories below the instruction belongs to (`[]`: plain).
 - `distractors_{{train,val,test}}.jsonl`: sentences with no locomotion meaning (`text`,
   `template_id`, `split`), for the encoder's "not recognized" outcome.
 
@@ -88,6 +95,15 @@ The goal vector of a line is `dmloco_gym.gaits.make_goal(vx, vy, wz, gait)`.
 {held}
 3. Gait synonyms, direction words, motion phrases, suffixes and the vague-speed table are
    shared; no text occurs twice.
+
+## Categories
+
+As in the hand-written evaluation sets (`datasets/instructions/`); counts over the whole corpus
+(an instruction may be in several):
+
+| category | what | instructions |
+|---|---|---|
+{categories}
 
 ## Vague speeds
 

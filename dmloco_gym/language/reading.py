@@ -287,12 +287,13 @@ def fix_words(text: str, notes: list[str]) -> str:
 
 _CORRECTION_RE = re.compile(
     r"(?:^|[,;:.!?]\s*|\s)(?:no wait|wait,? no|actually|scratch that|cancel that|forget (?:that|it|the last "
-    r"(?:command|one|instruction))|forget (?!to\b)(?:about )?[a-z' -]+?(?=[,;:.!])|never ?mind(?: the \w+)?"
+    r"(?:command|one|instruction))|(?:forget (?!to\b)|never ?mind )(?:about )?[a-z' -]+?(?=[,;:.!])|never ?mind(?: the \w+)?"
     r"|(?:sorry,? )?i mean(?:t)?|sorry|oops|correction|no(?=[,;:.!]))\b[,;:.!]?\s*"
     r"(?:(?:(?:sorry,? )?i mean(?:t)?|actually)\b[,;:.!]?\s*)?"
 )
 """Correction markers: only what follows the last one counts. A bare ``no`` corrects only when a comma or
-stop follows it (``trot, no, pace``); ``forget X,`` drops X (``forget turning, walk forward``)."""
+stop follows it (``trot, no, pace``); ``forget X,`` and ``never mind X,`` drop X (``forget turning, walk
+forward``)."""
 _NEGATED_CLAUSE_RE = re.compile(
     r"^(?:and |so |but )?(?:don't|do not|never|not|no(?! (?:more|less|faster|slower|quicker|higher|lower)\b)"
     r"|instead of|rather than)\b"
@@ -406,10 +407,11 @@ _LEG_GROUP_RE = re.compile(
     rf"|(?P<onside>{_LEGS}|pairs?(?: of {_LEGS})?) on (?:each|the same|one|either|the left and (?:the )?right) sides?"
     rf"|(?P<diagonal>(?:opposite[- ])?diagonal(?:ly opposite)?(?:[- ]pairs?(?: of {_LEGS})?| {_LEGS})|opposite corners)"
     rf"|(?P<all>(?:all|every one of|each of) (?:the )?(?:four |4 )?{_LEGS}|(?:all )?(?:four|4) {_LEGS})"
-    r")\b"
+    r")\b(?! per\b| an? (?:second|minute|hour)\b)"
 )
 """A group of legs (``the front legs``, ``the left pair of legs``, ``legs on the same side``, ``diagonal
-pairs``, ``all four feet``), with which kind of group it is in its named group."""
+pairs``, ``all four feet``), with which kind of group it is in its named group; feet before ``per`` or
+``a second`` are a unit (``point four feet per second``)."""
 _GROUP_GAITS = {"end": "bound", "side": "pace", "lateral": "pace", "onside": "pace", "diagonal": "trot", "all": "pronk"}
 """The gait that moves a kind of leg group together."""
 
@@ -676,7 +678,7 @@ def read_structured(text: str) -> tuple[tuple[float, float, float, str] | None, 
     Every word must belong to a pair (``gait=bound vx=0.3``, ``gait: pace, vx: -0.2``, ``gait trot
     speed 0.4``) and one pair must use ``=`` or ``:`` or name a speed key; ``speed`` is ``vx``.
     """
-    body = re.sub(r"[{}\[\]]", " ", text).strip(" .")
+    body = re.sub(r"[{}\[\]]", " ", text).strip(" .!?")
     pairs = list(_PAIR_RE.finditer(body))
     rest = _PAIR_RE.sub(" ", body).replace(",", " ").replace(";", " ").strip()
     if not pairs or rest or any(p["key"] not in _KEYS for p in pairs):
@@ -690,6 +692,7 @@ def read_structured(text: str) -> tuple[tuple[float, float, float, str] | None, 
         if len(set(found)) > 1:
             return None, ("contradiction", f"contradictory: {key} given as {' and '.join(found)}")
     gait = values.get("gait", ["trot"])[0]
+    gait = GAIT_SYNONYMS.get(gait, gait) if gait in GAIT_SYNONYMS or gait in GAITS else correct_word(gait) or gait
     gait = GAIT_SYNONYMS.get(gait, gait)
     if gait not in GAITS:
         return None, ("unknown_gait", f"unknown gait {gait!r}: this robot knows {', '.join(GAITS)}")

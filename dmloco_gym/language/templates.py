@@ -12,7 +12,19 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from dmloco_gym.language.vocabulary import GAIT_WORDS, SIDE_WORDS, TURN_WORDS, X_WORDS, Y_WORDS, speed_phrase
+from dmloco_gym.gaits import GAITS
+from dmloco_gym.language.vocabulary import (
+    AXIS_MAX,
+    GAIT_DESCRIPTIONS,
+    GAIT_WORDS,
+    SIDE_WORDS,
+    STRUCTURED_KEYS,
+    STRUCTURED_SEPARATORS,
+    TURN_WORDS,
+    X_WORDS,
+    Y_WORDS,
+    speed_phrase,
+)
 
 # --------------------------------------------------------------------------------------------
 # Sentence frames and motion phrases
@@ -23,9 +35,11 @@ from dmloco_gym.language.vocabulary import GAIT_WORDS, SIDE_WORDS, TURN_WORDS, X
 class FramePart:
     """Half of a sentence frame: a lead-in ("I want you to ") or a core clause.
 
-    Core slots: ``{verb}``/``{ing}``/``{noun}``/``{name}`` the gait, ``{motion}`` a motion
-    complement ("forward at 0.5 m/s") or ``{vp}`` a motion verb phrase ("go forward at 0.5
-    m/s"). A core without a gait slot is labelled
+    Core slots: ``{verb}``/``{ing}``/``{noun}``/``{name}`` the gait, ``{legs}`` the gait's leg
+    pattern ("with diagonal legs together"), ``{not_verb}``/``{not_ing}``/``{not_noun}``/``{not_name}``
+    another gait, the one *not* wanted ("don't {not_verb}, ..."), ``{motion}`` a motion
+    complement ("forward at 0.5 m/s"), ``{vp}`` a motion verb phrase ("go forward at 0.5
+    m/s") or ``{kv}`` the motion as terse key=value pairs ("vx=0.5, wz=-0.2"). A core without a gait slot is labelled
     :data:`~dmloco_gym.language.vocabulary.DEFAULT_GAIT`. A frame is a lead-in
     followed by a core, plus a shared filler suffix; cores with ``takes_lead_in=False`` stand
     alone ("trotting forward ...").
@@ -48,7 +62,16 @@ class FramePart:
     @property
     def names_gait(self) -> bool:
         """Whether the part has a gait slot."""
-        return any(slot in self.pattern for slot in ("{verb}", "{ing}", "{noun}", "{name}"))
+        return any(slot in self.pattern for slot in ("{verb}", "{ing}", "{noun}", "{name}", "{legs}"))
+
+    @property
+    def category(self) -> str | None:
+        """The instruction category this part makes (``negation``, ``description``, ``terse``), if any."""
+        if "{not_" in self.pattern:
+            return "negation"
+        if "{legs}" in self.pattern:
+            return "description"
+        return "terse" if "{kv}" in self.pattern else None
 
 
 def _lead_ins(split: str, start: int, patterns: Sequence[str], questions: Sequence[str] = ()) -> tuple[FramePart, ...]:
@@ -98,14 +121,32 @@ CORES: tuple[FramePart, ...] = (
     FramePart("C22", "{ing} {motion}", takes_lead_in=False),
     FramePart("C23", "gait {name}, {motion}", takes_lead_in=False),
     FramePart("C24", "{name} mode: {motion}", takes_lead_in=False),
+    FramePart("C25", "don't {not_verb}, {verb} {motion} instead", takes_lead_in=False),
+    FramePart("C26", "{verb} {motion}, not {not_ing}"),
+    FramePart("C27", "{vp} in {noun} rather than {not_noun}"),
+    FramePart("C28", "{not_verb}... no wait, {verb} {motion}"),
+    FramePart("C29", "instead of {not_ing}, {verb} {motion}", takes_lead_in=False),
+    FramePart("C30", "{vp} {legs}", weight=1.5),
+    FramePart("C31", "move {motion}, {legs}"),
+    FramePart("C32", "{legs}, {vp}", takes_lead_in=False),
+    FramePart("C33", "{name} {kv}", takes_lead_in=False),
+    FramePart("C34", "gait={name} {kv}", takes_lead_in=False),
+    FramePart("C35", "{name}; {kv}", takes_lead_in=False),
+    FramePart("C36", "{kv}", weight=0.5, takes_lead_in=False),
     FramePart("C40", "{vp}, and do it while {ing}", "val"),
     FramePart("C41", "set your gait to {name} and {vp}", "val"),
     FramePart("C42", "just {vp}", "val", weight=0.5),
     FramePart("C43", "{name}: {motion}", "val", takes_lead_in=False),
+    FramePart("C44", "forget {not_ing}; {vp} with {noun}", "val"),
+    FramePart("C45", "go {motion} {legs}", "val"),
+    FramePart("C46", "gait: {name}, {kv}", "val", takes_lead_in=False),
     FramePart("C50", "{vp} while maintaining {noun}", "test"),
     FramePart("C51", "change the gait to {name}, then {vp}", "test"),
     FramePart("C52", "calmly {vp}", "test", weight=0.5),
     FramePart("C53", "{motion}, {ing}", "test", takes_lead_in=False),
+    FramePart("C54", "never mind {not_ing}, {verb} {motion}", "test", takes_lead_in=False),
+    FramePart("C55", "{vp}; leg pattern: {legs}", "test"),
+    FramePart("C56", "mode {name} {kv}", "test", takes_lead_in=False),
 )
 """Core clauses, each owned by one split (the second half of the template split rule)."""
 
@@ -224,9 +265,12 @@ def draw_motion(rng: random.Random, verb_phrase: bool) -> MotionPhrase:
     return rng.choice(options)
 
 
-def fill_motion(motion: MotionPhrase, split: str, rng: random.Random) -> tuple[str, dict[str, float], tuple[str, ...]]:
-    """Render a motion phrase: its text, the command ``(vx, vy, wz)`` and the speed forms."""
-    slots, command, forms = {}, {"vx": 0.0, "vy": 0.0, "wz": 0.0}, []
+def fill_motion(
+    motion: MotionPhrase, split: str, rng: random.Random
+) -> tuple[str, dict[str, float], tuple[str, ...], bool]:
+    """Render a motion phrase: its text, the command ``(vx, vy, wz)``, the speed forms and whether a
+    speed was stated beyond its axis' range (the command holds the range's edge)."""
+    slots, command, forms, beyond = {}, {"vx": 0.0, "vy": 0.0, "wz": 0.0}, [], False
     # speeds follow the order they are written in, so forms line up with the text.
     order = sorted((p for p in ("{xs}", "{ys}", "{ws}") if p in motion.pattern), key=motion.pattern.index)
     sign = {
@@ -240,22 +284,45 @@ def fill_motion(motion: MotionPhrase, split: str, rng: random.Random) -> tuple[s
         slots[placeholder[1:-1]] = speed.text
         command[axis] = sign[axis] * speed.magnitude
         forms.append(speed.form)
+        beyond = beyond or speed.beyond_range
     slots["xdir"] = rng.choice(X_WORDS[sign["vx"]])
     slots["ydir"] = rng.choice(Y_WORDS[sign["vy"]])
     slots["side"] = rng.choice(SIDE_WORDS[sign["vy"]])
     slots["turn"] = rng.choice(TURN_WORDS[sign["wz"]])
-    return motion.pattern.format(**slots), command, tuple(forms)
+    return motion.pattern.format(**slots), command, tuple(forms), beyond
+
+
+def _gait_slots(gait: str, rng: random.Random, prefix: str = "") -> dict[str, str]:
+    words = GAIT_WORDS[gait]
+    return {
+        f"{prefix}verb": rng.choice(words.verbs),
+        f"{prefix}ing": rng.choice(words.gerunds),
+        f"{prefix}noun": rng.choice(words.nouns),
+        f"{prefix}name": rng.choice(words.names),
+    }
 
 
 def fill_gait(gait: str, rng: random.Random) -> dict[str, str]:
-    """Slot words naming ``gait``: ``verb``, ``ing``, ``noun`` and ``name`` (see :class:`FramePart`)."""
-    words = GAIT_WORDS[gait]
-    return {
-        "verb": rng.choice(words.verbs),
-        "ing": rng.choice(words.gerunds),
-        "noun": rng.choice(words.nouns),
-        "name": rng.choice(words.names),
-    }
+    """Slot words naming ``gait`` (``verb``, ``ing``, ``noun``, ``name``, ``legs``) and another gait
+    (``not_verb``, ...), see :class:`FramePart`."""
+    other = rng.choice([g for g in GAITS if g != gait])
+    return {**_gait_slots(gait, rng), "legs": rng.choice(GAIT_DESCRIPTIONS[gait]), **_gait_slots(other, rng, "not_")}
+
+
+def fill_structured(motion: MotionPhrase, rng: random.Random) -> tuple[str, dict[str, float], tuple[str, ...]]:
+    """Render the axes of ``motion``'s kind as terse key=value pairs ("vx=0.5, wz=-0.2"): the text, the
+    command and the speed forms (``"structured"`` per axis)."""
+    axes = {"x": ("vx",), "y": ("vy",), "turn": ("wz",), "still": ("vx",)}
+    names = [a for part in motion.kind.split("_") for a in axes[part]]
+    command = {"vx": 0.0, "vy": 0.0, "wz": 0.0}
+    separator = rng.choice(STRUCTURED_SEPARATORS)
+    pairs = []
+    for axis in names:
+        top = int(round(AXIS_MAX[axis] * 20))
+        value = 0.0 if motion.kind == "still" else rng.choice((1, -1)) * rng.randint(1, top) / 20
+        command[axis] = value
+        pairs.append(f"{rng.choice(STRUCTURED_KEYS[axis])}{separator}{value:g}")
+    return rng.choice((", ", " ", "; ")).join(pairs), command, ("structured",) * len(names)
 
 
 def draw_frame(split: str, rng: random.Random) -> tuple[FramePart, FramePart]:
@@ -269,3 +336,36 @@ def draw_frame(split: str, rng: random.Random) -> tuple[FramePart, FramePart]:
         lead = rng.choices(leads, [lead.weight for lead in leads])[0] if core.takes_lead_in else LEAD_INS[0]
         if split == "train" or split in (core.split, lead.split):
             return lead, core
+
+
+def _typo_words() -> frozenset[str]:
+    """The gait and direction words a typo may hit (single words of four letters or more)."""
+    phrases = [p for w in GAIT_WORDS.values() for p in (*w.verbs, *w.gerunds, *w.names)]
+    phrases += [p for table in (X_WORDS, Y_WORDS, TURN_WORDS) for words in table.values() for p in words]
+    fillers = {"four", "fours", "legs", "along"}  # words of gait phrases that name no gait
+    return frozenset(w for p in phrases for w in p.split() if w.isalpha() and len(w) >= 4 and w not in fillers)
+
+
+TYPO_WORDS: frozenset[str] = _typo_words()
+"""Words :func:`misspell` may change."""
+
+
+def _misspellings(word: str) -> list[str]:
+    """One-edit misspellings of ``word`` that keep its first letter: a dropped, doubled or swapped inner letter."""
+    inner = range(1, len(word) - 1)
+    dropped = [word[:i] + word[i + 1 :] for i in inner]
+    doubled = [word[: i + 1] + word[i] + word[i + 1 :] for i in inner]
+    swapped = [word[:i] + word[i + 1] + word[i] + word[i + 2 :] for i in inner if word[i] != word[i + 1]]
+    return sorted({w for w in (*dropped, *doubled, *swapped) if w != word and w.lower() not in TYPO_WORDS and len(w) >= 4})
+
+
+def misspell(text: str, rng: random.Random) -> str | None:
+    """``text`` with one gait or direction word misspelt (:data:`TYPO_WORDS`); ``None`` if it has none."""
+    words = text.split(" ")
+    targets = [i for i, w in enumerate(words) if w.lower().strip(",.!?:;") in TYPO_WORDS]
+    if not targets:
+        return None
+    i = rng.choice(targets)
+    core = words[i].rstrip(",.!?:;")
+    words[i] = rng.choice(_misspellings(core)) + words[i][len(core) :]
+    return " ".join(words)

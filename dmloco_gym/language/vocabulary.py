@@ -16,6 +16,7 @@ Conventions
   1.0 m/s forward, 0.6 m/s sideways, 0.5 rad/s turning).
 - Instructions that name no gait ("walk forward", "stand still") are labelled
   :data:`DEFAULT_GAIT`.
+- Speeds stated beyond an axis' range ("5 m/s") are labelled at the range's edge (1.0 m/s).
 """
 
 from __future__ import annotations
@@ -85,8 +86,9 @@ class UnitForm:
 
 _DECIMALS = ("digits", "digits_padded", "decimal_words")
 _WHOLES = ("cardinal_digits", "cardinal_words")
+_KMH, _MPH, _FTS = 1.0 / 3.6, 0.44704, 0.3048
 UNIT_FORMS: tuple[UnitForm, ...] = (
-    UnitForm("m/s", "linear", 1.0, _DECIMALS),
+    UnitForm("m/s", "linear", 1.0, (*_DECIMALS, "decimal_comma")),
     UnitForm("metres per second", "linear", 1.0, (*_DECIMALS, "fraction_words"), "metre per second"),
     UnitForm("meters per second", "linear", 1.0, (*_DECIMALS, "fraction_words"), "meter per second"),
     UnitForm("metres a second", "linear", 1.0, ("digits", "decimal_words", "fraction_words"), "metre a second"),
@@ -97,9 +99,23 @@ UNIT_FORMS: tuple[UnitForm, ...] = (
     UnitForm("radians per second", "angular", 1.0, (*_DECIMALS, "fraction_words"), "radian per second"),
     UnitForm("deg/s", "angular", math.pi / 180.0, _WHOLES),
     UnitForm("degrees per second", "angular", math.pi / 180.0, _WHOLES),
+    UnitForm("km/h", "linear", _KMH, ("digits", "digits_padded", "decimal_words", "decimal_comma")),
+    UnitForm("kilometres per hour", "linear", _KMH, ("digits", "decimal_words")),
+    UnitForm("mph", "linear", _MPH, ("digits", "digits_padded")),
+    UnitForm("miles per hour", "linear", _MPH, ("digits", "decimal_words")),
+    UnitForm("ft/s", "linear", _FTS, ("digits", "decimal_words")),
+    UnitForm("feet per second", "linear", _FTS, ("digits", "digits_padded", "decimal_words")),
     UnitForm("bare", "any", 1.0, ("digits",)),
 )  # fmt: skip
 """Every unit spelling of the corpus; ``bare`` writes the number alone ("at 0.4")."""
+
+OTHER_UNITS: frozenset[str] = frozenset(u.name for u in UNIT_FORMS if u.scale not in (1.0, 0.01, math.pi / 180.0))
+"""The units outside the metric m/s, cm/s, rad/s and deg/s families (km/h, mph, ft/s): category ``units``."""
+
+BEYOND_RANGE_SHARE: float = 0.05
+"""Share of numeric speeds stated beyond their axis' range (labelled at the range's edge: category ``range``)."""
+BEYOND_RANGE_FACTORS: tuple[float, ...] = (1.5, 2.0, 3.0, 5.0, 10.0, 50.0)
+"""A beyond-range speed is the axis' largest magnitude times one of these."""
 
 ALL_COMBOS: tuple[str, ...] = tuple(f"{n}+{u.name}" for u in UNIT_FORMS for n in u.number_forms)
 """Every ``"<number form>+<unit form>"`` the generator can write."""
@@ -111,6 +127,8 @@ HELD_OUT_COMBOS: dict[str, frozenset[str]] = {
             "cardinal_words+cm/s",
             "fraction_words+metres a second",
             "digits_padded+meters per second",
+            "decimal_words+km/h",
+            "digits+feet per second",
         }
     ),
     "test": frozenset(
@@ -120,6 +138,9 @@ HELD_OUT_COMBOS: dict[str, frozenset[str]] = {
             "fraction_words+radians per second",
             "digits_padded+rad/s",
             "cardinal_words+centimeters per second",
+            "digits_padded+mph",
+            "decimal_comma+km/h",
+            "decimal_words+feet per second",
         }
     ),
 }
@@ -147,6 +168,7 @@ class SpeedPhrase:
     text: str
     magnitude: float
     form: str  # combo ("digits+m/s"), "vague:<phrase>" or "unspecified"
+    beyond_range: bool = False  # stated beyond the axis' range; ``magnitude`` is the range's edge
 
 
 def _allowed_combos(split: str) -> tuple[list[str], list[str]]:
@@ -175,8 +197,21 @@ def _numeric_magnitudes(number_form: str, unit: UnitForm, axis_max: float) -> li
         step_max = int(math.floor(axis_max / unit.scale + 1e-9))
         low = 5 if unit.family == "angular" else 10
         return [(k, k * unit.scale) for k in range(low, step_max + 1, 5)]
+    if unit.scale != 1.0:  # km/h, mph, ft/s: halves of the written unit
+        return [(k / 2, k / 2 * unit.scale) for k in range(1, int(math.floor(2 * axis_max / unit.scale + 1e-9)) + 1)]
     top = int(round(axis_max * 20))
     return [(k / 20, k / 20) for k in range(2, top + 1)]
+
+
+def _beyond_range_magnitudes(number_form: str, unit: UnitForm, axis_max: float) -> list[tuple]:
+    """``(written value, SI magnitude)`` pairs beyond ``axis_max`` (:data:`BEYOND_RANGE_FACTORS`)."""
+    written = [factor * axis_max / unit.scale for factor in BEYOND_RANGE_FACTORS]
+    if number_form == "fraction_words" or unit.name == "bare":
+        return []
+    if number_form in _WHOLES:  # number words go up to a hundred
+        return [(round(w), round(w) * unit.scale) for w in written if number_form != "cardinal_words" or round(w) <= 100]
+    words = number_form == "decimal_words"  # read digit by digit below twenty
+    return [(round(w, 1), round(w, 1) * unit.scale) for w in written if not words or w < 20]
 
 
 def _render_number(number_form: str, written, rng: random.Random) -> str:
@@ -184,6 +219,8 @@ def _render_number(number_form: str, written, rng: random.Random) -> str:
         return f"{written:g}"
     if number_form == "digits_padded":
         return f"{written:.2f}"
+    if number_form == "decimal_comma":
+        return f"{written:g}".replace(".", ",")
     if number_form == "decimal_words":
         return decimal_words(written, rng)
     if number_form == "fraction_words":
@@ -193,11 +230,14 @@ def _render_number(number_form: str, written, rng: random.Random) -> str:
     return cardinal_words(written, rng)
 
 
-def _numeric_speed(combo: str, axis: str, rng: random.Random) -> SpeedPhrase:
-    """Render a numeric speed for ``axis`` written as ``combo``."""
+def _numeric_speed(combo: str, axis: str, rng: random.Random, beyond_range: bool = False) -> SpeedPhrase:
+    """Render a numeric speed for ``axis`` written as ``combo`` (``beyond_range``: past the axis'
+    range, with the range's edge as its magnitude)."""
     number_form, unit_name = combo.split("+", 1)
     unit = _unit(unit_name)
-    written, magnitude = rng.choice(_numeric_magnitudes(number_form, unit, AXIS_MAX[axis]))
+    magnitudes = _beyond_range_magnitudes if beyond_range else _numeric_magnitudes
+    written, magnitude = rng.choice(magnitudes(number_form, unit, AXIS_MAX[axis]))
+    magnitude = min(magnitude, AXIS_MAX[axis])
     number = _render_number(number_form, written, rng)
     if unit.name == "bare":
         quantity = number
@@ -207,7 +247,7 @@ def _numeric_speed(combo: str, axis: str, rng: random.Random) -> SpeedPhrase:
         quantity = f"{number} {unit.name}"
     family = "angular" if axis == "wz" else "linear"
     prefix = rng.choice(NUMERIC_PREFIXES[family]) if unit.name != "bare" else "at "
-    return SpeedPhrase(prefix + quantity, float(magnitude), combo)
+    return SpeedPhrase(prefix + quantity, float(magnitude), combo, beyond_range)
 
 
 def speed_phrase(axis: str, split: str, rng: random.Random) -> SpeedPhrase:
@@ -221,7 +261,10 @@ def speed_phrase(axis: str, split: str, rng: random.Random) -> SpeedPhrase:
         return SpeedPhrase(phrase, vague_speed(phrase, axis), f"vague:{phrase}")
     ordinary, own = (_combos_for_axis(combos, axis) for combos in _allowed_combos(split))
     use_own = own and rng.random() < HELD_OUT_FRACTION_OF_NUMERIC
-    return _numeric_speed(rng.choice(own if use_own else ordinary), axis, rng)
+    combo = rng.choice(own if use_own else ordinary)
+    number_form, unit_name = combo.split("+", 1)
+    beyond = rng.random() < BEYOND_RANGE_SHARE and bool(_beyond_range_magnitudes(number_form, _unit(unit_name), 1.0))
+    return _numeric_speed(combo, axis, rng, beyond_range=beyond)
 
 
 # --------------------------------------------------------------------------------------------
@@ -286,3 +329,34 @@ SUFFIXES: tuple[str, ...] = (
     ", thank you", " for a while", " for a few seconds", " for 5 seconds", " for ten seconds",
     " for 3 s", " for two minutes", " until I say stop",
 )  # fmt: skip
+
+GAIT_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
+    "trot": (
+        "with diagonal legs together", "moving the diagonal pairs of legs together",
+        "with opposite diagonal legs in step", "front left and rear right legs together",
+    ),
+    "bound": (
+        "front pair then rear pair", "with the front legs together and then the hind legs together",
+        "moving the front legs as a pair and the back legs as a pair", "both front feet, then both rear feet",
+    ),
+    "pace": (
+        "with the left legs together and the right legs together", "moving the two left legs and then the two right legs",
+        "with the lateral pairs of legs together", "left legs together, then right legs",
+    ),
+    "pronk": (
+        "with all four feet at once", "all four legs together", "landing on all four feet at the same time",
+        "with every leg leaving the ground together",
+    ),
+}  # fmt: skip
+"""Gaits named by their leg pattern ("diagonal legs together" is a trot): category ``description``."""
+
+STRUCTURED_KEYS: dict[str, tuple[str, ...]] = {
+    "vx": ("vx", "forward", "speed", "x"),
+    "vy": ("vy", "lateral", "y", "side"),
+    "wz": ("wz", "yaw", "turn", "omega"),
+}
+"""Keys of a terse key=value command per axis (the keys ``dmloco_gym.language.reading`` reads exactly)."""
+STRUCTURED_SEPARATORS: tuple[str, ...] = ("=", ": ", ":", " ")
+
+TYPO_SHARE: float = 0.06
+"""Share of instructions with one gait or direction word misspelt: category ``typos``."""
