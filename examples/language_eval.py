@@ -521,7 +521,10 @@ def write_report(
         for version in scores.values():
             for block in (version["all"], *version["categories"].values()):
                 block.pop("right", None)
-    for block in (*report["test_split"].values(), *(m for v in report["test_split_categories"].values() for m in v.values())):
+    for block in (
+        *report["test_split"].values(),
+        *(m for v in report["test_split_categories"].values() for m in v.values()),
+    ):
         block.pop("right", None)
     OUT_JSON.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     print("\n".join(lines))

@@ -111,7 +111,15 @@ class FinetuneConfig:
             )
         if not self.gait_keeping <= 0.0:
             raise ValueError(f"gait_keeping={self.gait_keeping} must be <= 0 (it scales a penalty)")
-        for name in ("timesteps", "num_envs", "n_steps", "batch_size", "n_epochs", "checkpoint_every", "curriculum_speed_bins"):
+        for name in (
+            "timesteps",
+            "num_envs",
+            "n_steps",
+            "batch_size",
+            "n_epochs",
+            "checkpoint_every",
+            "curriculum_speed_bins",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
         for name in ("seed", "eval_seed"):

@@ -356,7 +356,9 @@ def _misspellings(word: str) -> list[str]:
     dropped = [word[:i] + word[i + 1 :] for i in inner]
     doubled = [word[: i + 1] + word[i] + word[i + 1 :] for i in inner]
     swapped = [word[:i] + word[i + 1] + word[i] + word[i + 2 :] for i in inner if word[i] != word[i + 1]]
-    return sorted({w for w in (*dropped, *doubled, *swapped) if w != word and w.lower() not in TYPO_WORDS and len(w) >= 4})
+    return sorted(
+        {w for w in (*dropped, *doubled, *swapped) if w != word and w.lower() not in TYPO_WORDS and len(w) >= 4}
+    )
 
 
 def misspell(text: str, rng: random.Random) -> str | None:

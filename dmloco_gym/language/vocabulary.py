@@ -209,7 +209,9 @@ def _beyond_range_magnitudes(number_form: str, unit: UnitForm, axis_max: float) 
     if number_form == "fraction_words" or unit.name == "bare":
         return []
     if number_form in _WHOLES:  # number words go up to a hundred
-        return [(round(w), round(w) * unit.scale) for w in written if number_form != "cardinal_words" or round(w) <= 100]
+        return [
+            (round(w), round(w) * unit.scale) for w in written if number_form != "cardinal_words" or round(w) <= 100
+        ]
     words = number_form == "decimal_words"  # read digit by digit below twenty
     return [(round(w, 1), round(w, 1) * unit.scale) for w in written if not words or w < 20]
 
