@@ -692,7 +692,8 @@ def read_structured(text: str) -> tuple[tuple[float, float, float, str] | None, 
         if len(set(found)) > 1:
             return None, ("contradiction", f"contradictory: {key} given as {' and '.join(found)}")
     gait = values.get("gait", ["trot"])[0]
-    gait = GAIT_SYNONYMS.get(gait, gait) if gait in GAIT_SYNONYMS or gait in GAITS else correct_word(gait) or gait
+    if gait not in GAITS and gait not in GAIT_SYNONYMS:
+        gait = correct_word(gait) or gait  # a misspelt gait ("pacnig")
     gait = GAIT_SYNONYMS.get(gait, gait)
     if gait not in GAITS:
         return None, ("unknown_gait", f"unknown gait {gait!r}: this robot knows {', '.join(GAITS)}")

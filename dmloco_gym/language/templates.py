@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from dmloco_gym.gaits import GAITS
 from dmloco_gym.language.vocabulary import (
     AXIS_MAX,
-    GAIT_DESCRIPTIONS,
     GAIT_WORDS,
+    LEG_PATTERN_PHRASES,
     SIDE_WORDS,
     STRUCTURED_KEYS,
     STRUCTURED_SEPARATORS,
@@ -306,7 +306,7 @@ def fill_gait(gait: str, rng: random.Random) -> dict[str, str]:
     """Slot words naming ``gait`` (``verb``, ``ing``, ``noun``, ``name``, ``legs``) and another gait
     (``not_verb``, ...), see :class:`FramePart`."""
     other = rng.choice([g for g in GAITS if g != gait])
-    return {**_gait_slots(gait, rng), "legs": rng.choice(GAIT_DESCRIPTIONS[gait]), **_gait_slots(other, rng, "not_")}
+    return {**_gait_slots(gait, rng), "legs": rng.choice(LEG_PATTERN_PHRASES[gait]), **_gait_slots(other, rng, "not_")}
 
 
 def fill_structured(motion: MotionPhrase, rng: random.Random) -> tuple[str, dict[str, float], tuple[str, ...]]:

@@ -332,7 +332,7 @@ SUFFIXES: tuple[str, ...] = (
     " for 3 s", " for two minutes", " until I say stop",
 )  # fmt: skip
 
-GAIT_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
+LEG_PATTERN_PHRASES: dict[str, tuple[str, ...]] = {
     "trot": (
         "with diagonal legs together", "moving the diagonal pairs of legs together",
         "with opposite diagonal legs in step", "front left and rear right legs together",
