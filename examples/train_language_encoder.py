@@ -22,8 +22,6 @@ from pathlib import Path
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 
-import torch  # noqa: E402
-
 from dmloco_algos.common.config_cli import add_config_arguments, config_from_args  # noqa: E402
 from dmloco_algos.common.manifest import is_shipped_path, record_artifact  # noqa: E402
 from dmloco_algos.language import (  # noqa: E402
@@ -35,6 +33,7 @@ from dmloco_algos.language import (  # noqa: E402
     configure_cpu,
     train_language_encoder,
 )
+from dmloco_algos.language import FORMAT_VERSION as ENCODER_FORMAT_VERSION  # noqa: E402
 from dmloco_gym.gaits import GAITS  # noqa: E402
 from dmloco_gym.language import CORPUS_DIR  # noqa: E402
 
@@ -173,7 +172,7 @@ def record_shipped_encoder(args: Args, training: EncoderTrainConfig, shipped: En
         wall_time_s=full["train_seconds"],
         command="python examples/train_language_encoder.py",
         ship_command=f"dmloco train-language --out {os.path.relpath(args.out_path)}",
-        format_version=torch.load(args.out_path, map_location="cpu", weights_only=False)["format_version"],
+        format_version=ENCODER_FORMAT_VERSION,
         epochs=training.epochs,
         source="examples/results/language_encoder.json (args); wall_time_s is the shipped head's training time",
         config={
