@@ -96,6 +96,30 @@ def test_known_phrases(encoder, text, gait, velocity):
 
 
 @pytest.mark.parametrize(
+    ("text", "gait"),
+    [
+        ("go forward at full speed, bounding, for five seconds", "bound"),
+        ("move right at top speed, all four legs together, thank you", "pronk"),
+        ("go on and move without going anywhere, with the left legs together and the right legs together", "pace"),
+    ],
+)
+def test_a_gait_the_text_names_is_the_gait(encoder, text, gait):
+    result = encoder.interpret(text)
+    assert result.recognized, result.reason
+    assert result.gait == gait
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["go backward at 0.55 m/s with diagonal legs together", "go ahead at 0.3 m/s while turning right at 0.25 rad/s"],
+)
+def test_no_sideways_motion_without_a_side_or_a_sideways_word(encoder, text):
+    result = encoder.interpret(text)
+    assert result.recognized, result.reason
+    assert result.goal[1] == 0.0
+
+
+@pytest.mark.parametrize(
     ("text", "axis", "value"),
     [("rotate left at 200 deg/s", 2, 0.5), ("spin clockwise at 3 rad/s", 2, -0.5), ("trot backward at 9 m/s", 0, -1.0)],
 )

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
 from dmloco_gym.language.reading import normalize_text, read_instruction
 from dmloco_gym.language.units import parse_quantities
+from dmloco_gym.language.vocabulary import GAIT_WORDS, LEG_PATTERN_PHRASES
 
 
 @pytest.mark.parametrize(
@@ -344,3 +346,61 @@ def test_more_rejections(text, flag):
 
 def test_at_a_crawl_is_a_speed_not_a_gait():
     assert read_instruction("pace forward at a crawl").flag is None
+
+
+@pytest.mark.parametrize(
+    ("gait", "phrase"), [(gait, phrase) for gait, phrases in LEG_PATTERN_PHRASES.items() for phrase in phrases]
+)
+def test_every_leg_pattern_of_the_corpus_is_read_as_its_gait(gait, phrase):
+    reading = read_instruction(f"go forward {phrase} please")
+    assert reading.flag is None, reading.reason
+    assert reading.gait == gait, reading.text
+    assert re.sub(r"\s+", " ", reading.text) == f"go forward {GAIT_WORDS[gait].gerunds[0]} please"
+
+
+@pytest.mark.parametrize(
+    ("text", "structured"),
+    [
+        ("trot; vx:-0.15", (-0.15, 0.0, 0.0, "trot")),
+        ("Bound; side=-0.3!", (0.0, -0.3, 0.0, "bound")),
+        ("prnk; wz:0.15", (0.0, 0.0, 0.15, "pronk")),
+        ("pacing lateral=-0.4", (0.0, -0.4, 0.0, "pace")),
+        ("trot: fwd 0.3, yaw 0.2", (0.3, 0.0, 0.2, "trot")),
+    ],
+)
+def test_a_gait_word_before_key_value_pairs_is_the_gait_pair(text, structured):
+    assert read_instruction(text).structured == pytest.approx(structured)
+
+
+@pytest.mark.parametrize("text", ["trot forward slowly", "pace turn left", "bound left 0.3 m/s"])
+def test_a_sentence_starting_with_a_gait_is_no_structured_command(text):
+    assert read_instruction(text).structured is None
+
+
+@pytest.mark.parametrize(
+    ("text", "gait"),
+    [("yaw right with an ambble", "pace"), ("do it while stoting", "pronk"), ("let's lepa forward", "bound")],
+)
+def test_typos_of_gait_synonyms_are_corrected_to_them(text, gait):
+    reading = read_instruction(text)
+    assert reading.flag is None, reading.reason
+    assert reading.gait == gait
+
+
+def test_an_english_word_one_letter_from_a_gait_synonym_stays():
+    assert "ample" in read_instruction("trot forward at an ample speed").text
+
+
+@pytest.mark.parametrize(
+    ("text", "directions"),
+    [
+        ("walk in reverse 3.00 feet per second", {"vx": -1}),
+        ("go in position with a pacing gait", {}),
+        ("move without going anywhere with a trot", {}),
+        ("okay, just advance now", {"vx": 1}),
+    ],
+)
+def test_direction_and_standing_still_phrases(text, directions):
+    reading = read_instruction(text)
+    assert reading.flag is None, reading.reason
+    assert reading.directions == directions

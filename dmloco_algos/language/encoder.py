@@ -25,10 +25,18 @@ units in m/s and rad/s) and checked: an unknown gait, a contradiction (two gaits
 directions on one axis) or a non-finite number is rejected with that reason and a flag in
 ``LanguageGoal.flags``; a key=value command is read exactly, without the network.
 
+A text that names exactly one gait (``Reading.gait``: a gait word, or a leg pattern named as its
+gait) gets that gait; the network decides the gait only of a text that names none, and whether a
+text is locomotion at all (its ``none`` class still rejects).
+
+Sideways motion needs words for it: ``vy`` stays still, whatever the network says, unless the text
+names a side (``left``/``right`` read as a side, not a turn) or says ``sideways``, ``strafe``,
+``sidestep``, ``lateral(ly)`` or ``crab``.
+
 After the network, each moving axis takes its magnitude from what the text states: the number
 the axis attends to (attention >= 0.5 on one number slot of a matching unit), else the vague
 phrase's table value, else :data:`~dmloco_gym.language.UNSPECIFIED_SPEED` when the axis attends
-to words only. The network keeps deciding the gait, which axes move and which number belongs to
+to words only. The network keeps deciding the gait (of a text that names none), which axes move and which number belongs to
 which axis; an axis the text gives exactly one direction word for (``Reading.directions``) moves
 even when the network leaves it still, in that direction (the network's sign decides only where
 the words give none). A magnitude beyond the command range is clamped to the range's edge, with
@@ -38,6 +46,7 @@ the words give none). A magnitude beyond the command range is clamped to the ran
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from functools import partial
@@ -68,6 +77,9 @@ _AXIS_KINDS: tuple[frozenset[str], ...] = (
     frozenset({"linear", "bare", "vague"}), frozenset({"linear", "bare", "vague"}), frozenset({"angular", "bare", "vague"})
 )  # fmt: skip
 """Units a number may have to give an axis its speed."""
+_SIDEWAYS_RE = re.compile(r"\b(?:sideways|sidestep\w*|strafe|strafing|lateral(?:ly)?|crab\w*)\b")
+"""Words that ask for sideways motion without naming a side; with ``left``/``right`` read as a side (the
+reading's ``vy`` direction) they are the only ways a text asks for ``vy``."""
 BARE_ATTENTION: float = 0.3
 """Least attention for a number without a unit to give an axis its speed ("all four legs" is no speed)."""
 
@@ -196,7 +208,10 @@ class LanguageGoalEncoder:
         confidence = float(probabilities[best])
         if CLASSES[best] == NO_LOCOMOTION:
             return _stop(f"no locomotion meaning (p={confidence:.2f})", confidence)
-        if confidence < self.config.min_confidence:
+        named = reading.gait if reading is not None and attention is not None else None
+        if named is not None:  # the text names its gait: the network decides only that it is locomotion
+            best, confidence = CLASSES.index(named), float(probabilities[CLASSES.index(named)])
+        elif confidence < self.config.min_confidence:
             return _stop(
                 f"unsure which gait: {CLASSES[best]} has p={confidence:.2f} < {self.config.min_confidence}",
                 confidence,
@@ -286,10 +301,16 @@ def _assign_numbers(moving: list[int], reading: Reading, attention: np.ndarray) 
 def _stated_speeds(velocity: np.ndarray, reading: Reading, attention: np.ndarray) -> tuple[list[float], list[str]]:
     """The command with each moving axis' stated magnitude (see the module docstring), clamped; the clamp notes.
 
-    An axis with no number of its own takes :data:`UNSPECIFIED_SPEED` when the text states no speed at
-    all, else the network's speed; only stated speeds beyond the range are flagged.
+    An axis with no number of its own takes :data:`UNSPECIFIED_SPEED` when the network moves it or the
+    text states no speed at all (the corpus' convention: "backward and left at 0.4 m/s" is 0.4 m/s
+    left, backward at the unspecified speed); an axis that moves only because the text names its
+    direction, in a text that states speeds for others, keeps the network's (near-zero) speed. Only
+    stated speeds beyond the range are flagged.
     """
     velocity = np.array(velocity, dtype=np.float64)
+    if "vy" not in reading.directions and not _SIDEWAYS_RE.search(reading.text):
+        velocity[1] = 0.0  # no side named and no sideways word: the text asks for no sideways motion
+    network_moves = velocity != 0
     for axis, sign in reading.directions.items():  # an axis the text gives a direction never stays still
         if velocity[AXES.index(axis)] == 0:
             velocity[AXES.index(axis)] = sign * 1e-3
@@ -308,7 +329,7 @@ def _stated_speeds(velocity: np.ndarray, reading: Reading, attention: np.ndarray
             command[axis], note = clamp_axis(axis, sign * magnitude)
             clamps += [note] if note else []
         else:
-            magnitude = abs(float(velocity[axis])) if speeds_stated else UNSPECIFIED_SPEED
+            magnitude = UNSPECIFIED_SPEED if network_moves[axis] or not speeds_stated else abs(float(velocity[axis]))
             command[axis] = sign * min(magnitude, high)
     for slot, quantity in enumerate(reading.quantities):
         limit = COMMAND_RANGES[2 if quantity.kind == "angular" else 0][1]

@@ -76,13 +76,15 @@ the nearest gait); an object after them (``skip the turn``) makes them no gait."
 GAIT_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
     "trot": (
         r"(?:opposite[- ])?diagonal(?:[- ]pairs?(?: of)?| pairs? of)? (?:legs|feet|limbs|paws)"
-        r"(?: (?:moving |are )?(?:together|in sync|in phase|in unison|at once|at the same time))?",
+        r"(?: (?:moving |are )?(?:together|in sync|in step|in phase|in unison|at once|at the same time))?",
         r"(?:opposite[- ])?diagonal[- ]pairs?",
     ),
     "pronk": (
-        r"(?:(?:all|both) )?(?:four|4) (?:legs|feet|paws|limbs)(?: (?:leaving the ground|off the ground|landing|"
-        r"moving|jumping))?(?: (?:together|at once|in unison|simultaneously|at the same time))",
-        r"all (?:four|4) (?:legs|feet|paws|limbs)",
+        r"(?:landing on )?(?:(?:all|both) )?(?:four|4) (?:legs|feet|paws|limbs)(?: (?:leaving the ground|off the ground|"
+        r"landing|moving|jumping))?(?: (?:together|at once|in unison|simultaneously|at the same time))",
+        r"(?:every|each) (?:leg|foot|paw|limb)(?: (?:leaving the ground|off the ground|landing|moving|jumping))?"
+        r" (?:together|at once|in unison|simultaneously|at the same time)",
+        r"(?:landing on )?all (?:four|4) (?:legs|feet|paws|limbs)",
     ),
     "bound": (
         r"(?:(?:both|the|both the) )?front (?:legs|pair|feet|paws)(?: (?:together|in unison|in sync|at once|first))?,?"
@@ -90,10 +92,15 @@ GAIT_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
         r"(?: (?:together|in unison|in sync|at once))?",
         r"(?:the )?front (?:pair|legs) and (?:the )?(?:rear|back|hind) (?:pair|legs) alternating",
         r"front and (?:rear|back|hind) pairs(?: alternating)?",
+        r"(?:the )?front (?:legs|feet|paws) as a pair,? (?:and )?(?:then )?(?:the )?(?:rear|back|hind) (?:legs|feet|paws)"
+        r" as a pair",
     ),
     "pace": (
-        r"(?:the )?(?:left|right) legs (?:together|in sync)(?: and (?:the )?(?:right|left) legs (?:together|in sync))?",
-        r"(?:the )?(?:same[- ]side|lateral|ipsilateral) (?:legs|pairs|feet)(?: (?:moving )?(?:together|in sync|in phase))?",
+        r"(?:the )?(?:left|right) legs (?:together|in sync)(?:,? (?:and )?(?:then )?(?:the )?(?:right|left) legs"
+        r"(?: (?:together|in sync))?)?",
+        r"(?:the )?two (?:left|right) legs,? (?:and )?(?:then )?(?:the )?two (?:right|left) legs",
+        r"(?:the )?(?:same[- ]side|lateral|ipsilateral) (?:legs|pairs(?: of legs)?|feet)"
+        r"(?: (?:moving )?(?:together|in sync|in phase))?",
         r"(?:the )?legs on (?:each|the same) side(?: moving)? together",
     ),
 }
@@ -102,9 +109,9 @@ GAIT_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
 ABBREVIATIONS: dict[str, str] = {
     "fwd": "forward", "fw": "forward", "bwd": "backward", "bkwd": "backward", "ccw": "counterclockwise",
     "cw": "clockwise", "dont": "don't", "pls": "please", "plz": "please", "slow": "slowly", "run": "go",
-    "jog": "go", "sprint": "go", "dash": "go",
+    "jog": "go", "sprint": "go", "dash": "go", "advance": "go forward",
 }  # fmt: skip
-"""Words spelled out before the encoder; ``run`` and ``slow`` are not in the corpus' vocabulary."""
+"""Words spelled out before the encoder; ``run``, ``slow`` and ``advance`` are not in the corpus' vocabulary."""
 
 _FORWARD = ("forward", "forwards", "ahead", "advance")
 _BACKWARD = ("backward", "backwards", "back", "backing", "reverse")
@@ -112,7 +119,8 @@ _TURN_VERBS = ("turn", "turning", "rotate", "rotating", "spin", "spinning", "yaw
 _CLOCK = {"clockwise": -1, "counterclockwise": 1, "counter-clockwise": 1, "anticlockwise": 1}
 _STILL_RE = re.compile(
     r"\b(?:(?:stand|standing|stay|staying|remain|remaining|hold|holding|keep|keeping)(?: perfectly| completely"
-    r"| totally| dead)? still|stay in place|in place|on the spot|hold your position|stop moving)\b"
+    r"| totally| dead)? still|stay in place|in place|in position|on the spot|hold your position|stop moving"
+    r"|without (?:going|moving) anywhere)\b"
 )
 _MOTION_VERBS = ("go", "move", "walk", "head", "travel")
 _COMMON_WORDS = frozenset(
@@ -141,6 +149,8 @@ class Reading:
     :param notes: what the rules changed ("typo 'trto' -> 'trot'"), for the live view.
     :param directions: the sign of each axis (``vx``, ``vy``, ``wz``) the text names exactly one
         direction for ("forward" -> ``{"vx": 1}``).
+    :param gait: the gait the text names, when it names exactly one (a gait word, or a leg pattern
+        named as its gait); ``None`` when it names none.
     """
 
     text: str
@@ -150,6 +160,7 @@ class Reading:
     quantities: tuple[Quantity, ...] = ()
     notes: tuple[str, ...] = field(default=())
     directions: dict[str, int] = field(default_factory=dict)
+    gait: str | None = None
 
 
 # ---- 1. formatting --------------------------------------------------------------------------
@@ -195,7 +206,7 @@ TYPO_TARGETS: tuple[str, ...] = tuple(
     sorted(
         {*GAITS, *(GAIT_WORDS[g].gerunds[0] for g in GAITS), *_FORWARD, *_BACKWARD, "left", "right", "sideways", "leftward", "rightward", "strafe",
          "sidestep", *_TURN_VERBS, *_CLOCK, "slowly", "quickly", "briskly", "gently", "steadily", "please",
-         "place", "degrees", "metres", "meters", "second", "while", "together"}
+         "place", "degrees", "metres", "meters", "second", "while", "together", "bouncing", "jumping"}
     )
 )  # fmt: skip
 """The words a typo is corrected to."""
@@ -216,6 +227,9 @@ UNKNOWN_TYPO_TARGETS: tuple[str, ...] = tuple(
     f for f in _UNKNOWN_FORMS if len(f) >= 6 and f.isalpha() and f not in TYPO_TARGETS
 )
 """Forms of unknown gait words a typo is corrected to (``galop`` -> ``gallop``), so that they are rejected."""
+SYNONYM_TYPO_TARGETS: tuple[str, ...] = tuple(sorted(w for w in GAIT_SYNONYMS if len(w) >= 4 and w not in TYPO_TARGETS))
+"""The corpus' other one-word gait names a typo is corrected to (``ambble`` -> ``amble``, ``stoting`` ->
+``stotting``), like the unknown ones only from a word that is not English (``ample`` stays)."""
 
 
 @lru_cache(maxsize=1)
@@ -242,7 +256,8 @@ def correct_word(word: str) -> str | None:
 
     english = word in english_words()  # a real word is a typo of at most one letter, and never of an unknown gait
     limit = 2 if len(word) >= 7 and not english else 1
-    targets = TYPO_TARGETS + (UNKNOWN_TYPO_TARGETS if len(word) >= 5 and not english else ())
+    targets = TYPO_TARGETS + (() if english else SYNONYM_TYPO_TARGETS)
+    targets += UNKNOWN_TYPO_TARGETS if len(word) >= 5 and not english else ()
     match = process.extractOne(word, targets, scorer=OSA.distance, score_cutoff=limit)
     return match[0] if match else None
 
@@ -435,7 +450,7 @@ def _name_leg_groups(text: str, notes: list[str]) -> str:
 
 
 _GAIT_DESCRIPTION_RES = {
-    gait: [re.compile(r"(?:\b(?:with|using|moving|move) )?\b(?:" + p + r")\b") for p in patterns]
+    gait: [re.compile(r"(?:\b(?:with|using|moving|move) )?(?:\bthe )?\b(?:" + p + r")\b") for p in patterns]
     for gait, patterns in GAIT_DESCRIPTIONS.items()
 }
 _GERUND = {gait: words.gerunds[0] for gait, words in GAIT_WORDS.items()}
@@ -482,8 +497,9 @@ def _unknown_gait(text: str) -> str | None:
 
 _IDIOMS_RE = re.compile(r"\b(?:right now|right away|all right|go ahead and|go on and|back up)\b")
 """Phrases whose direction words give no direction ("right now", "go ahead and"); "back up" is read as backward."""
-_LEG_WORDS = frozenset("leg legs pair pairs foot feet paw paws limb limbs".split())
-"""Words after ``back`` that make it a body part ("back legs"), not a direction."""
+_LEG_AFTER_RE = re.compile(r"\s+(?:legs?|pairs?|foot|feet|paws?|limbs?)\b")
+"""A word right after ``back`` that makes it a body part ("back legs"), not a direction ("in reverse 3 feet
+per second" is still backward)."""
 _LATERAL_VERBS = frozenset(
     """strafe strafing sidestep sidestepping sideways shift shifting drift drifting step stepping move moving go
     going walk walking""".split()
@@ -500,7 +516,7 @@ def _directions(text: str, quantities: list[Quantity]) -> dict[str, set[int]]:
     for index, (word, position) in enumerate(words):
         if word in _FORWARD:
             found["vx"].add(1)
-        elif word in _BACKWARD and not (index + 1 < len(words) and words[index + 1][0] in _LEG_WORDS):
+        elif word in _BACKWARD and not (word == "back" and _LEG_AFTER_RE.match(text, position + len(word))):
             found["vx"].add(-1)
         elif word in _CLOCK:
             found["wz"].add(_CLOCK[word])
@@ -666,19 +682,31 @@ def _add_forward(text: str, quantities: list[Quantity]) -> str:
 # ---- 7. structured commands -----------------------------------------------------------------
 
 _KEYS = {
-    "vx": "vx", "forward": "vx", "x": "vx", "speed": "vx", "vy": "vy", "lateral": "vy", "y": "vy", "side": "vy",
+    "vx": "vx", "forward": "vx", "fwd": "vx", "x": "vx", "speed": "vx", "vy": "vy", "lateral": "vy", "y": "vy", "side": "vy",
     "wz": "wz", "yaw": "wz", "omega": "wz", "turn": "wz", "gait": "gait", "mode": "gait",
 }  # fmt: skip
 _PAIR_RE = re.compile(r"(?P<key>[a-z]+)\s*(?P<sep>[=:]?)\s*(?P<value>[-+]?(?:\d[\d.,e+-]*|\.\d+|inf|nan)|[a-z]+)")
+
+
+def _leading_gait_as_pair(body: str) -> str:
+    """``"trot; vx: -0.15"`` -> ``"gait=trot vx: -0.15"``: a gait word (or its typo) before the pairs is the gait pair."""
+    lead = re.match(r"(?P<word>[a-z]+)\s*[;,:]?\s+(?P<rest>\S.*\d.*)$", body)  # pairs with numbers follow
+    if lead is None or lead["word"] in _KEYS:
+        return body
+    word = lead["word"]
+    if word not in GAIT_SYNONYMS and correct_word(word) not in GAIT_SYNONYMS:
+        return body
+    return f"gait={word} {lead['rest']}"
 
 
 def read_structured(text: str) -> tuple[tuple[float, float, float, str] | None, tuple[str, str] | None]:
     """``((vx, vy, wz, gait), problem)`` of a key=value command; ``(None, None)`` if ``text`` is not one.
 
     Every word must belong to a pair (``gait=bound vx=0.3``, ``gait: pace, vx: -0.2``, ``gait trot
-    speed 0.4``) and one pair must use ``=`` or ``:`` or name a speed key; ``speed`` is ``vx``.
+    speed 0.4``; a gait word first is the gait pair: ``trot; vx: -0.15``) and one pair must use ``=`` or
+    ``:`` or name a speed key; ``speed`` is ``vx``.
     """
-    body = re.sub(r"[{}\[\]]", " ", text).strip(" .!?")
+    body = _leading_gait_as_pair(re.sub(r"[{}\[\]]", " ", text).strip(" .!?"))
     pairs = list(_PAIR_RE.finditer(body))
     rest = _PAIR_RE.sub(" ", body).replace(",", " ").replace(";", " ").strip()
     if not pairs or rest or any(p["key"] not in _KEYS for p in pairs):
@@ -739,4 +767,6 @@ def read_instruction(text: str) -> Reading:
     canonical = " ".join(canonical_speeds(forward, parse_quantities(forward)).split())
     quantities = parse_quantities(canonical)
     signs = {axis: next(iter(s)) for axis, s in _directions(canonical, quantities).items() if len(s) == 1}
-    return Reading(canonical, quantities=tuple(quantities), notes=tuple(notes), directions=signs)
+    named = set(_gaits_named(canonical))  # two would have been rejected by the checks
+    gait = named.pop() if len(named) == 1 else None
+    return Reading(canonical, quantities=tuple(quantities), notes=tuple(notes), directions=signs, gait=gait)
