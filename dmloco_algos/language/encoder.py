@@ -36,11 +36,11 @@ names a side (``left``/``right`` read as a side, not a turn) or says ``sideways`
 After the network, each moving axis takes its magnitude from what the text states: the number
 the axis attends to (attention >= 0.5 on one number slot of a matching unit), else the vague
 phrase's table value, else :data:`~dmloco_gym.language.UNSPECIFIED_SPEED` when the axis attends
-to words only. The network keeps deciding the gait (of a text that names none), which axes move and which number belongs to
-which axis; an axis the text gives exactly one direction word for (``Reading.directions``) moves
-even when the network leaves it still, in that direction (the network's sign decides only where
-the words give none). A magnitude beyond the command range is clamped to the range's edge, with
-``clamped=True``, the ``"clamped"`` flag and the reason.
+to words only. The network keeps deciding the gait (of a text that names none), which axes move
+and which number belongs to which axis; an axis the text gives exactly one direction word for
+(``Reading.directions``) moves even when the network leaves it still, in that direction (the
+network's sign decides only where the words give none). A magnitude beyond the command range is
+clamped to the range's edge, with ``clamped=True``, the ``"clamped"`` flag and the reason.
 """
 
 from __future__ import annotations

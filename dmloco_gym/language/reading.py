@@ -43,7 +43,8 @@ what no network should average away. Steps, in order (each one is a small named 
 7. **Structured commands** (``gait=bound vx=0.3 wz=0.2``, ``{"gait": "pace", "vx": -0.2}``,
    ``mode: pronk; speed: 0.3``) are read exactly into ``Reading.structured``; ``speed`` is ``vx``.
 
-The reader decides no axis, sign or gait of a free sentence: the encoder does, on ``Reading.text``.
+The reader decides no axis or sign of a free sentence: the encoder does, on ``Reading.text``. It
+reports the gait a sentence names, when it names exactly one (``Reading.gait``), which the encoder takes.
 """
 
 from __future__ import annotations
