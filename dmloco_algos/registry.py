@@ -26,6 +26,7 @@ POLICY_REGISTRY: dict[str, PolicyEntry] = {
     **{f"expert-{gait}": f"dmloco_algos.experts.policy:load_expert:{gait}" for gait in GAITS},
     "dmloco": "dmloco_algos.diffusion.loading:load_finetuned",
     "dmloco-pretrained": "dmloco_algos.diffusion.loading:load_pretrained",
+    "dmloco-fast": "dmloco_algos.diffusion.loading:load_fast",
     "dmloco-pretrained-ddpm100": "dmloco_algos.diffusion.loading:load_pretrained_ddpm100",
     "diffuseloco": "dmloco_algos.diffusion.loading:load_diffuseloco",
     "bet": "dmloco_algos.bet.policy:load_bet",

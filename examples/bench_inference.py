@@ -15,6 +15,8 @@ Rows (all DDIM-5, eta = 0, fp32 unless said, the shipped ``dmloco-pretrained`` w
   called five times from a Python loop (the classic design: one graph per denoising call);
 * ONNX Runtime int8 (dynamic quantization of the weights) where its parity holds (<= 1e-3);
 * the same artifact through the batched-policy wrapper the harness and the controller call;
+* ``dmloco-fast``, ``dmloco`` distilled into a one-level UNet (``dmloco distill``), eager and
+  through ONNX Runtime, its parity against its own eager actions (when its file is there);
 * AOTInductor (``torch.export`` + ``aoti_compile_and_package``), unless ``--quick``;
 * TensorRT and GPU rows when a CUDA GPU is present (skipped with the reason otherwise).
 
@@ -50,6 +52,7 @@ from dmloco_algos.deploy.runtime import load_artifact
 from dmloco_algos.diffusion import PRETRAINED_PATH, DiffusionPolicy, SamplerConfig
 from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
 from dmloco_algos.diffusion.experiments import parse_args
+from dmloco_algos.diffusion.loading import FAST_PATH
 from dmloco_algos.diffusion.sampling import sample_chain
 
 PAPER = {
@@ -343,6 +346,39 @@ def eager_rows(policy, probes, one, reference, args: Args) -> list[dict[str, Any
     return rows
 
 
+def student_rows(probes, one, calls: int, directory: Path) -> list[dict[str, Any]]:
+    """``dmloco-fast`` (the distilled one-level UNet): eager ``predict_action`` and its exported chain."""
+    if not FAST_PATH.exists():
+        rows = [{"row": "dmloco-fast", "skipped": f"{FAST_PATH} is missing (dmloco distill --ship makes it)"}]
+        print(json.dumps(rows[0]))
+        return rows
+    student = DiffusionPolicy.load_checkpoint(FAST_PATH).requires_grad_(False)
+    reference = eager_actions(student, probes["state"], probes["goal"])
+    obs = {"state": torch.as_tensor(one[0]), "goal": torch.as_tensor(one[1])}
+    sizes = {"policy": "dmloco-fast", "down_dims": list(student.network.config.down_dims)}
+    with torch.inference_mode():
+        eager = row(
+            "eager PyTorch, dmloco-fast (distilled one-level UNet), predict_action",
+            lambda: student.predict_action(obs, deterministic=True),
+            calls,
+            0.0,
+            backend="eager",
+            **sizes,
+        )
+    artifact = export_policy(student, directory / "fast-onnx", "onnx", source_facts(str(FAST_PATH), student))
+    exported = load_artifact(artifact)
+    onnx = row(
+        "ONNX Runtime, dmloco-fast, whole chain in one graph, matrix form (dmloco export)",
+        lambda: exported.actions(*one),
+        calls,
+        max_abs_diff(exported.actions(probes["state"], probes["goal"]), reference),
+        backend="onnx",
+        graph="FlatChain",
+        **sizes,
+    )
+    return [eager, onnx]
+
+
 def write_table(result: dict[str, Any], path: Path) -> None:
     lines = [
         "| runtime (DDIM-5, fp32 unless said, 1 CPU thread, batch 1) | actions/s | p50 ms | p99 ms | CPU ms p50 | max abs diff vs eager |",
@@ -412,6 +448,7 @@ def main() -> None:
         rows = eager_rows(policy, probes, one, reference, args)
         rows += onnx_rows(policy, probes, one, reference, args.calls, Path(scratch))
         rows += compiled_rows(policy, probes, one, reference, args.calls, Path(scratch), args.quick)
+        rows += student_rows(probes, one, args.calls, Path(scratch))
     result = {
         "rows": rows,
         "paper_actions_per_s": PAPER,

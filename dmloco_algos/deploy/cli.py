@@ -1,5 +1,6 @@
-"""``dmloco export`` (a diffusion policy -> a checked, self-contained artifact folder) and
-``dmloco evaluate-latency`` (what inference latency costs on the velocity protocol).
+"""``dmloco export`` (a diffusion policy -> a checked, self-contained artifact folder),
+``dmloco evaluate-latency`` (what inference latency costs on the velocity protocol) and
+``dmloco distill`` (a diffusion policy distilled into a smaller one that exports faster).
 
 Registered by ``dmloco_algos.cli``. ``dmloco evaluate --policy DIR``, ``dmloco demo --policy DIR``
 and ``dmloco run --policy DIR`` then run the exported model.
@@ -12,6 +13,9 @@ import sys
 from pathlib import Path
 
 from dmloco_algos.common.arguments import positive_int, seed
+from dmloco_algos.common.config_cli import add_config_arguments, config_from_args
+
+DEFAULT_DISTILL_RUN = Path("runs/distill")
 
 EXPORT_BACKENDS: tuple[str, ...] = ("onnx", "inductor", "tensorrt", "eager")
 """``--backend`` choices (kept here so that registering the command imports no torch)."""
@@ -41,6 +45,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     latency.add_argument("--gait", action="append", help="gait(s) to evaluate (default all)")
     latency.add_argument("--json", type=Path, help="write both results here")
     latency.set_defaults(run=run_evaluate_latency)
+
+    from dmloco_algos.deploy.distill_config import DistillConfig
+
+    distill = subparsers.add_parser(
+        "distill", help="DAgger-distil a diffusion policy into a smaller, faster one (checkpointed, resumable)"
+    )
+    distill.add_argument("--run-dir", type=Path, default=DEFAULT_DISTILL_RUN, help="checkpoints, labels, progress log")
+    distill.add_argument("--resume", action="store_true", help="continue from the run's last round, exactly")
+    distill.add_argument("--ship", type=Path, help="also write the student in float16 here")
+    distill.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_arguments(distill, DistillConfig)
+    distill.set_defaults(run=run_distill)
 
 
 def export_command(args: argparse.Namespace) -> str:
@@ -73,6 +89,19 @@ def run_export(args: argparse.Namespace) -> int:
         f"{max(parity['max_abs_diff_batched'], parity['max_abs_diff_batch1']):.2g} on {parity['probes']} "
         f"recorded histories ({parity['reset_probes']} zero-filled after a reset), tolerance {parity['tolerance']:g}"
     )
+    return 0
+
+
+def run_distill(args: argparse.Namespace) -> int:
+    """Distil (or resume), then ship the student if asked."""
+    from dmloco_algos.deploy.distill import distill, ship
+    from dmloco_algos.deploy.distill_config import DistillConfig
+
+    config = config_from_args(DistillConfig, args)
+    policy = distill(config, args.run_dir, resume=args.resume, progress=not args.no_progress)
+    print(f"student: {policy}")
+    if args.ship:
+        print(f"shipped: {ship(args.run_dir, args.ship)}")
     return 0
 
 

@@ -16,6 +16,8 @@ PRETRAINED_PATH: Path = ASSETS_DIR / "dmloco_pretrained.pt"
 """The shipped pretrained policy (fp16 EMA weights), written by ``dmloco pretrain --ship``."""
 FINETUNED_PATH: Path = ASSETS_DIR / "dmloco_finetuned.pt"
 """The shipped DPPO-finetuned policy (fp16), written by ``dmloco finetune --ship``: the named policy ``dmloco``."""
+FAST_PATH: Path = ASSETS_DIR / "dmloco_fast.pt"
+"""The shipped student distilled from ``dmloco`` (fp16), written by ``dmloco distill --ship``: ``dmloco-fast``."""
 
 
 def _load_shipped(
@@ -31,6 +33,8 @@ PRETRAIN_COMMAND: str = f"dmloco pretrain --dataset {PRETRAINED_DATASET} --run-d
 """How a UNet policy file is made (``{path}``: where it ships)."""
 FINETUNE_COMMAND: str = "dmloco finetune --ship {path}"
 """How the finetuned policy file is made."""
+DISTILL_COMMAND: str = "dmloco distill --teacher dmloco --run-dir runs/distill --ship {path}"
+"""How the distilled policy file is made."""
 DIFFUSELOCO_COMMAND: str = (
     "dmloco pretrain --model transformer --action-horizon 8 --action-steps 4 --batch-size 256 "
     f"--dataset {BASELINE_DATASETS} --steps 10000 --run-dir runs/diffuseloco --ship {{path}}"
@@ -84,3 +88,8 @@ def load_diffuseloco(path: str | Path | None = None) -> DiffusionBatchPolicy:
 def load_finetuned(path: str | Path | None = None) -> DiffusionBatchPolicy:
     """DMLoco's DPPO-finetuned policy (``dmloco``), DDIM 5 steps, eta = 0, fixed noise: the grid and network it was finetuned with."""
     return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), True, FINETUNED_PATH, FINETUNE_COMMAND)
+
+
+def load_fast(path: str | Path | None = None) -> DiffusionBatchPolicy:
+    """``dmloco`` distilled into a one-level UNet (``dmloco-fast``), DDIM 5 steps, eta = 0, fixed noise."""
+    return _load_shipped(path, SamplerConfig("ddim", 5, 0.0), True, FAST_PATH, DISTILL_COMMAND)
