@@ -46,7 +46,7 @@ import torch
 
 from dmloco_algos.deploy.backends import OnnxRunner, backend, write_onnx
 from dmloco_algos.deploy.export import export_policy, max_abs_diff, source_facts
-from dmloco_algos.deploy.graph import DeterministicChain
+from dmloco_algos.deploy.graph import DeterministicChain, export_graph
 from dmloco_algos.deploy.probes import eager_actions, record_histories
 from dmloco_algos.deploy.runtime import load_artifact
 from dmloco_algos.diffusion import PRETRAINED_PATH, DiffusionPolicy, SamplerConfig
@@ -321,6 +321,11 @@ def eager_rows(policy, probes, one, reference, args: Args) -> list[dict[str, Any
                 backend="eager",
             )
         )
+        rows.append(
+            flat_chain_row(
+                policy, probes, one, reference, args.calls, "eager PyTorch, the exported graph (FlatChain) run eagerly"
+            )
+        )
         precomputed = max_abs_diff(precomputed_conditioning_action(policy, probe_obs).numpy(), reference)
         rows.append(
             row(
@@ -346,6 +351,22 @@ def eager_rows(policy, probes, one, reference, args: Args) -> list[dict[str, Any
     return rows
 
 
+def flat_chain_row(
+    model: DiffusionPolicy, probes, one, reference, calls: int, name: str, **facts: Any
+) -> dict[str, Any]:
+    """The graph ``dmloco export`` writes (normalizer folded, FiLM once per action, scheduler constants as
+    numbers), run by eager PyTorch: the precomputed algebra without an export runtime."""
+    chain = export_graph(model)
+    state, goal = (torch.as_tensor(x) for x in one)
+    with torch.inference_mode():
+        parity = max_abs_diff(
+            chain(torch.as_tensor(probes["state"]), torch.as_tensor(probes["goal"])).numpy(), reference
+        )
+        return row(
+            name, lambda: chain(state, goal), calls, parity, backend="eager", graph=type(chain).__name__, **facts
+        )
+
+
 def student_rows(probes, one, calls: int, directory: Path) -> list[dict[str, Any]]:
     """``dmloco-fast`` (the distilled one-level UNet): eager ``predict_action`` and its exported chain."""
     if not FAST_PATH.exists():
@@ -365,6 +386,15 @@ def student_rows(probes, one, calls: int, directory: Path) -> list[dict[str, Any
             backend="eager",
             **sizes,
         )
+    flat = flat_chain_row(
+        student,
+        probes,
+        one,
+        reference,
+        calls,
+        "eager PyTorch, dmloco-fast, the exported graph (FlatChain) run eagerly",
+        **sizes,
+    )
     artifact = export_policy(student, directory / "fast-onnx", "onnx", source_facts(str(FAST_PATH), student))
     exported = load_artifact(artifact)
     onnx = row(
@@ -376,7 +406,7 @@ def student_rows(probes, one, calls: int, directory: Path) -> list[dict[str, Any
         graph="FlatChain",
         **sizes,
     )
-    return [eager, onnx]
+    return [eager, flat, onnx]
 
 
 def write_table(result: dict[str, Any], path: Path) -> None:

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from dmloco_algos.common.arguments import positive_int, seed
-from dmloco_algos.common.config_cli import add_config_arguments, config_from_args
+from dmloco_algos.common.config_cli import add_config_arguments, config_flags, config_from_args
 
 DEFAULT_DISTILL_RUN = Path("runs/distill")
 
@@ -101,7 +101,10 @@ def run_distill(args: argparse.Namespace) -> int:
     policy = distill(config, args.run_dir, resume=args.resume, progress=not args.no_progress)
     print(f"student: {policy}")
     if args.ship:
-        print(f"shipped: {ship(args.run_dir, args.ship)}")
+        from dmloco_algos.diffusion.cli import run_command_line
+
+        command = run_command_line("distill", config_flags(config), args.run_dir, args.ship)
+        print(f"shipped: {ship(args.run_dir, args.ship, command)}")
     return 0
 
 
