@@ -137,3 +137,15 @@ def test_resume_refuses_another_config(tmp_path, teacher):
 def test_bad_config_is_refused_by_name(field, value):
     with pytest.raises(ValueError, match=field):
         DistillConfig(**{field: value})
+
+
+def test_shipped_student_is_the_named_policy_dmloco_fast():
+    from dmloco_algos.common.manifest import verify_artifact
+    from dmloco_algos.diffusion.batch_policy import DiffusionBatchPolicy
+    from dmloco_algos.registry import load_policy
+
+    policy = load_policy("dmloco-fast")
+    assert isinstance(policy, DiffusionBatchPolicy)
+    assert policy.policy.network.config.down_dims == (128,)
+    assert policy.policy.sampler.num_inference_steps == 5 and policy.policy.sampler.eta == 0.0
+    assert verify_artifact("dmloco-fast")["command"].startswith("dmloco distill --rounds 24")
