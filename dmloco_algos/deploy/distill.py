@@ -32,7 +32,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 
@@ -42,8 +41,6 @@ from dmloco_algos.diffusion.checkpoint import FORMAT_VERSION, POLICY_KIND, atomi
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_algos.diffusion.pretrain import EMA
 from dmloco_gym.io import atomic_write, atomic_write_json, atomic_write_text
-from dmloco_gym.registration import env_id
-from dmloco_gym.tasks import TransitionMixTask
 from dmloco_gym.wrappers import VectorFrameHistory
 
 RUN_KIND = "dmloco-distill-run"
@@ -63,23 +60,18 @@ def round_seeds(config: DistillConfig, round_index: int) -> list[int]:
 
 
 def make_env(config: DistillConfig, history_length: int) -> VectorFrameHistory:
-    """The rollout env: ``dmloco finetune``'s transition-mix task, SAME_STEP autoreset, histories of the policy's length."""
+    """The rollout env: ``dmloco finetune``'s (the transition-mix task, tracking reward, falls terminate, SAME_STEP
+    autoreset, histories of the policy's length) with this run's robots, episode length and randomization."""
     from dmloco_algos.dppo.config import FinetuneConfig
-    from dmloco_algos.dppo.finetune import make_training_task
+    from dmloco_algos.dppo.finetune import make_training_env
 
-    task: TransitionMixTask = make_training_task(FinetuneConfig(velocity_share=config.velocity_share))
-    env = gym.make_vec(
-        env_id("multigait"),
+    finetune = FinetuneConfig(
         num_envs=config.num_envs,
-        vectorization_mode="vector_entry_point",
-        autoreset_mode="SameStep",
-        max_episode_steps=config.episode_steps,
-        task=task,
-        reward="tracking",
+        n_steps=config.episode_steps,
+        velocity_share=config.velocity_share,
         randomize=config.randomize,
-        num_threads=1,
     )
-    return VectorFrameHistory(env, history_length)
+    return make_training_env(finetune, history_length).env
 
 
 def make_student(teacher: DiffusionPolicy, config: DistillConfig) -> DiffusionPolicy:

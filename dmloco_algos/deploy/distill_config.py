@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 RESUMABLE_CHANGES: tuple[str, ...] = ("rounds", "num_threads")
@@ -74,12 +74,3 @@ class DistillConfig:
     def to_dict(self) -> dict[str, Any]:
         """The config as plain JSON data (tuples as lists)."""
         return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> DistillConfig:
-        """Inverse of :meth:`to_dict` (unknown keys are refused by name)."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown distillation config field(s): {', '.join(unknown)}")
-        return cls(**{key: tuple(value) if isinstance(value, list) else value for key, value in data.items()})
