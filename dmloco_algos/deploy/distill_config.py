@@ -46,7 +46,7 @@ class DistillConfig:
     down_dims: tuple[int, ...] = (128,)
     obs_hidden_dims: tuple[int, ...] = (512,)
     init_encoders: bool = False
-    rounds: int = 8
+    rounds: int = 24
     num_envs: int = 64
     steps_per_round: int = 500
     episode_steps: int = 500
