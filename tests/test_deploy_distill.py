@@ -1,5 +1,7 @@
 """``dmloco distill``: histories rebuilt from the stored frames, teacher labels, exact resume, the student's format."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -125,6 +127,8 @@ def test_resume_continues_exactly(tmp_path, teacher):
     assert log[0]["student_robots"] == 0  # round 0: the teacher drives every robot
     assert log[0]["fall_rate"] is None  # no student robots: null, not NaN (strict JSON)
     assert a.metadata["distill_rounds"] == 2 and a.metadata["labels"] == 2 * 12 * 3
+    summary = json.loads((tmp_path / "split" / "summary.json").read_text())
+    assert summary["wall_time_s"] == log[-1]["wall_time_s"]  # what ship records in the manifest
 
 
 def test_resume_refuses_another_config(tmp_path, teacher):

@@ -20,7 +20,8 @@ evaluate``, ``dmloco export`` and ``dmloco finetune`` take it unchanged.
 
 A run directory holds ``checkpoint.pt`` (student, EMA, optimizer, generator, the round counter and
 the per-round log), ``labels.npz`` (every round's frames and labels, from which the histories are
-rebuilt), ``progress.jsonl``, ``config.json`` and, at the end, ``policy.pt``. Both files are written
+rebuilt), ``progress.jsonl``, ``config.json`` and, at the end, ``policy.pt`` and ``summary.json`` (the wall time ``ship``
+records). Both files are written
 atomically after every round, and ``resume=True`` continues the run exactly.
 """
 
@@ -36,7 +37,7 @@ import numpy as np
 import torch
 
 from dmloco_algos.common.runs import check_resume_config, finite_or_none, ship_policy
-from dmloco_algos.deploy.distill_config import ADDED_FIELDS, RESUMABLE_CHANGES, DistillConfig
+from dmloco_algos.deploy.distill_config import RESUMABLE_CHANGES, DistillConfig
 from dmloco_algos.diffusion.checkpoint import FORMAT_VERSION, POLICY_KIND, atomic_torch_save
 from dmloco_algos.diffusion.policy import DiffusionPolicy
 from dmloco_algos.diffusion.pretrain import EMA
@@ -48,6 +49,7 @@ CHECKPOINT = "checkpoint.pt"
 LABELS = "labels.npz"
 PROGRESS = "progress.jsonl"
 POLICY = "policy.pt"
+SUMMARY = "summary.json"
 SEED_BASE: int = 1_500_000_000
 """Round r's robot j resets with seed ``SEED_BASE + seed * 1_000_003 + r * 10_007 + j``: far above every
 evaluation seed (``dmloco_gym.evaluation.episode_seed`` of protocol seeds below 150)."""
@@ -277,8 +279,7 @@ def _restore(teacher: DiffusionPolicy, config: DistillConfig, run_dir: Path) -> 
     state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
     if state.get("kind") != RUN_KIND:
         raise ValueError(f"{run_dir / CHECKPOINT} is not a distillation run checkpoint (kind {state.get('kind')!r})")
-    saved = {**ADDED_FIELDS, **state["config"]}
-    check_resume_config(run_dir / CHECKPOINT, saved, config.to_dict(), RESUMABLE_CHANGES)
+    check_resume_config(run_dir / CHECKPOINT, state["config"], config.to_dict(), RESUMABLE_CHANGES)
     run = _start(teacher, config)
     run.student.network.load_state_dict(state["model"])
     run.ema.load_state_dict(state["ema"])
@@ -348,6 +349,7 @@ def distill(
     finally:
         bar.close()
         env.close()
+    atomic_write_json(run_dir / SUMMARY, {"wall_time_s": run.wall_time_s, **_metadata(run, config)})
     return run.acting.save_checkpoint(run_dir / POLICY, metadata=_metadata(run, config))
 
 
@@ -369,11 +371,8 @@ def ship(run_dir: str | Path, path: str | Path, command: str = "", name: str = "
     source = Path(run_dir) / POLICY
     if not source.exists():
         raise FileNotFoundError(f"{source} does not exist: finish the run first (dmloco distill --run-dir {run_dir})")
-    policy = DiffusionPolicy.load_checkpoint(source)
-    summary = {"wall_time_s": read_progress(run_dir)[-1]["wall_time_s"]}
-    atomic_write_json(Path(run_dir) / "summary.json", summary)
     return ship_policy(
-        policy,
+        DiffusionPolicy.load_checkpoint(source),
         source,
         path,
         name=name,

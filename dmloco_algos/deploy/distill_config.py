@@ -7,8 +7,6 @@ from typing import Any
 
 RESUMABLE_CHANGES: tuple[str, ...] = ("rounds", "num_threads")
 """Fields a resumed run may change (``rounds``: run on for more rounds); any other difference is refused."""
-ADDED_FIELDS: dict[str, object] = {"init_encoders": False}
-"""Fields added after runs were made, with the value a run that predates them used (read into old configs)."""
 
 
 @dataclass(frozen=True)
