@@ -30,6 +30,7 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--policy", default="dmloco", help="policy name or .pt path")
     parser.add_argument("--seed", type=int, default=3, help="protocol seed (not a reported one)")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per gait")
+    parser.add_argument("--gaits", nargs="+", default=list(GAITS), choices=GAITS, help="gaits to run (default: all)")
     parser.add_argument("--json", type=Path, default=None, help="write the falls here")
     return parser.parse_args()
 
@@ -61,7 +62,7 @@ def main() -> None:
     args = parse_args()
     torch.set_num_threads(1)
     policy = load_policy(args.policy)
-    falls = {gait: gait_falls(policy, gait, args.episodes, args.seed) for gait in GAITS}
+    falls = {gait: gait_falls(policy, gait, args.episodes, args.seed) for gait in args.gaits}
     print(markdown(falls))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
