@@ -20,9 +20,8 @@ import torch
 
 from dmloco_algos.registry import load_policy
 from dmloco_gym import registration
-from dmloco_gym.evaluation import GAITS, episode_seed, gait_index, rollout
+from dmloco_gym.evaluation import GAITS, episode_seed, fall_times, gait_index, rollout
 from dmloco_gym.io import atomic_write_text
-from dmloco_gym.robots.aliengo import CONTROL_DT
 
 
 def parse_args() -> argparse.Namespace:
@@ -42,7 +41,7 @@ def gait_falls(policy: Any, gait: str, episodes: int, seed: int) -> dict[str, An
     return {
         "episodes": int(fell.size),
         "commands": command[fell].round(3).tolist(),
-        "fall_times_s": (records.alive.sum(axis=0)[fell] * CONTROL_DT).round(2).tolist(),
+        "fall_times_s": fall_times(records).round(2).tolist(),
         "mean_abs_command_not_fallen": np.abs(command[~fell]).mean(axis=0).round(3).tolist(),
     }
 

@@ -20,9 +20,9 @@ evaluate``, ``dmloco export`` and ``dmloco finetune`` take it unchanged.
 
 A run directory holds ``checkpoint.pt`` (student, EMA, optimizer, generator, the round counter and
 the per-round log), ``labels.npz`` (every round's frames and labels, from which the histories are
-rebuilt), ``progress.jsonl``, ``config.json`` and, at the end, ``policy.pt`` and ``summary.json`` (the wall time ``ship``
-records). Both files are written
-atomically after every round, and ``resume=True`` continues the run exactly.
+rebuilt), ``progress.jsonl``, ``config.json`` and, at the end, ``policy.pt`` and ``summary.json`` (the
+wall time ``ship`` records). The checkpoint and the labels are written atomically after every round, and
+``resume=True`` continues the run exactly.
 """
 
 from __future__ import annotations
