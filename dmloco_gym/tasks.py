@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dmloco_gym.gaits import COMMAND_RANGES, GAITS, gait_index, resolve_gait, validate_command
+from dmloco_gym.gaits import COMMAND_RANGES, GAITS, VY_RANGE, gait_index, resolve_gait, validate_command
 from dmloco_gym.robots.aliengo import CONTROL_DT
 
 TRANSITION_PAIRS: tuple[tuple[str, str], ...] = (
@@ -229,6 +229,11 @@ class TransitionMixTask(Task):
         them and the speed is uniform in its bin. ``None``: pairs and speeds uniform. The weights
         may be replaced between episodes (``task.cell_weights = ...``).
     :param speed_bins: the number of speed bins of the cells.
+    :param velocity_weights: sampling weights of the velocity cells (:func:`velocity_cells`: every
+        gait times ``lateral_bins`` equal bins of the lateral command range), one per cell; a
+        velocity episode's gait and lateral bin are drawn from them, its ``vx`` and ``wz`` as in the
+        protocol and its ``vy`` uniform in its bin. ``None``: gait and command uniform (the protocol).
+    :param lateral_bins: the number of lateral-speed bins of the velocity cells.
     """
 
     velocity_share: float = 0.2
@@ -238,6 +243,8 @@ class TransitionMixTask(Task):
     second_gap: tuple[float, float] = (1.5, 2.5)
     cell_weights: Sequence[float] | None = None
     speed_bins: int = 3
+    velocity_weights: Sequence[float] | None = None
+    lateral_bins: int = 4
     name: str = "transition-mix"
 
     def __post_init__(self) -> None:
@@ -250,10 +257,24 @@ class TransitionMixTask(Task):
                 raise ValueError(f"{window}=({low}, {high}) must satisfy 0 <= low <= high")
         for speed in self.speed_range:
             validate_command((speed, 0.0, 0.0))
-        if self.speed_bins < 1:
-            raise ValueError(f"speed_bins={self.speed_bins} must be at least 1")
+        for bins in ("speed_bins", "lateral_bins"):
+            if getattr(self, bins) < 1:
+                raise ValueError(f"{bins}={getattr(self, bins)} must be at least 1")
         if self.cell_weights is not None:
             check_cell_weights(self.cell_weights, self.speed_bins)
+        if self.velocity_weights is not None:
+            check_velocity_weights(self.velocity_weights, self.lateral_bins)
+
+    def _draw_velocity(self, rng: np.random.Generator) -> GoalSchedule:
+        """A velocity-protocol episode: one gait and command, no switch."""
+        if self.velocity_weights is None:
+            gait = int(rng.integers(len(GAITS)))
+            return GoalSchedule(sample_command(rng, "uniform"), gait)
+        weights = check_velocity_weights(self.velocity_weights, self.lateral_bins)
+        gait, bin_ = velocity_cells(self.lateral_bins)[int(rng.choice(len(weights), p=weights))]
+        vx, _, wz = sample_command(rng, "uniform")
+        edges = speed_bin_edges(VY_RANGE, self.lateral_bins)
+        return GoalSchedule((vx, float(rng.uniform(edges[bin_], edges[bin_ + 1])), wz), gait)
 
     def _draw_cell(self, rng: np.random.Generator) -> tuple[int, int, float]:
         """First gait, second gait and forward speed of a transition episode."""
@@ -268,8 +289,7 @@ class TransitionMixTask(Task):
 
     def sample(self, rng: np.random.Generator, options: dict[str, Any] | None = None) -> GoalSchedule:
         if rng.uniform() < self.velocity_share:
-            gait = int(rng.integers(len(GAITS)))
-            return GoalSchedule(sample_command(rng, "uniform"), gait)
+            return self._draw_velocity(rng)
         first, second, speed = self._draw_cell(rng)
         command = (speed, 0.0, 0.0)
         switch = _step(rng.uniform(*self.first_switch))
@@ -286,6 +306,12 @@ def transition_cells(speed_bins: int) -> list[tuple[int, int, int]]:
     return [(a, b, k) for a in gaits for b in gaits if a != b for k in range(speed_bins)]
 
 
+def velocity_cells(lateral_bins: int) -> list[tuple[int, int]]:
+    """The velocity cells of :class:`TransitionMixTask`: ``(gait, lateral bin)`` for every gait and
+    every equal bin of :data:`~dmloco_gym.gaits.VY_RANGE`, in a fixed order."""
+    return [(g, k) for g in range(len(GAITS)) for k in range(lateral_bins)]
+
+
 def speed_bin_edges(speed_range: Sequence[float], speed_bins: int) -> np.ndarray:
     """The ``speed_bins + 1`` edges of the equal speed bins of ``speed_range`` (m/s)."""
     return np.linspace(float(speed_range[0]), float(speed_range[1]), speed_bins + 1)
@@ -300,13 +326,21 @@ def speed_bin(speed: float, speed_range: Sequence[float], speed_bins: int) -> in
 
 
 def check_cell_weights(weights: Sequence[float], speed_bins: int) -> np.ndarray:
-    """``weights`` normalized to sum 1; ``ValueError`` unless one finite, non-negative weight per cell."""
+    """``weights`` normalized to sum 1; ``ValueError`` unless one finite, non-negative weight per transition cell."""
+    return _normalized_weights("cell_weights", weights, len(transition_cells(speed_bins)), "transition cell")
+
+
+def check_velocity_weights(weights: Sequence[float], lateral_bins: int) -> np.ndarray:
+    """``weights`` normalized to sum 1; ``ValueError`` unless one finite, non-negative weight per velocity cell."""
+    return _normalized_weights("velocity_weights", weights, len(velocity_cells(lateral_bins)), "velocity cell")
+
+
+def _normalized_weights(name: str, weights: Sequence[float], cells: int, cell: str) -> np.ndarray:
     array = np.asarray(weights, dtype=np.float64)
-    cells = len(transition_cells(speed_bins))
     if array.shape != (cells,):
-        raise ValueError(f"cell_weights has shape {array.shape}; expected ({cells},): one per transition cell")
+        raise ValueError(f"{name} has shape {array.shape}; expected ({cells},): one per {cell}")
     if not np.all(np.isfinite(array)) or np.any(array < 0) or array.sum() <= 0:
-        raise ValueError(f"cell_weights must be finite, non-negative and not all zero, got {array.tolist()}")
+        raise ValueError(f"{name} must be finite, non-negative and not all zero, got {array.tolist()}")
     return array / array.sum()
 
 

@@ -72,3 +72,23 @@ def test_cell_weights_are_checked():
         TransitionMixTask(cell_weights=[1.0, 2.0])
     with pytest.raises(ValueError, match="non-negative"):
         TransitionMixTask(cell_weights=[-1.0] + [1.0] * 35)
+
+
+def test_velocity_weights_draw_only_the_weighted_gait_and_lateral_bin():
+    from dmloco_gym.gaits import gait_index
+    from dmloco_gym.tasks import velocity_cells
+
+    cells = velocity_cells(4)
+    weights = [0.0] * len(cells)
+    weights[cells.index((gait_index("pace"), 3))] = 1.0
+    task = TransitionMixTask(velocity_share=1.0, velocity_weights=weights, lateral_bins=4)
+    schedules = _schedules(task, 200)
+    for schedule in schedules:
+        assert schedule.gait == gait_index("pace") and not schedule.changes
+        assert 0.3 - 1e-9 <= schedule.command[1] <= 0.6
+    forward = np.array([s.command[0] for s in schedules])
+    assert forward.min() < -0.5 and forward.max() > 0.5  # vx still spans the protocol's range
+    with pytest.raises(ValueError, match="one per velocity cell"):
+        TransitionMixTask(velocity_weights=[1.0] * 12, lateral_bins=4)
+    with pytest.raises(ValueError, match="lateral_bins=0"):
+        TransitionMixTask(lateral_bins=0)

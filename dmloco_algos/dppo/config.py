@@ -51,6 +51,9 @@ class FinetuneConfig:
     :param curriculum_decay: the curriculum's forgetting factor per iteration.
     :param curriculum_speed_bins: equal bins of ``speed_range`` per gait pair in the curriculum's
         cells (3: a cell is a third of the range; more bins single out the fastest speeds).
+    :param curriculum_lateral_bins: with ``curriculum``, also draw the velocity episodes' gait and
+        lateral command from a failure curriculum over every gait times this many equal bins of the
+        lateral range (0: velocity episodes uniform, as in the protocol).
     :param first_switch: window of the first gait switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch.
     :param second_gap: window of the time from the first switch to the second, seconds.
@@ -89,6 +92,7 @@ class FinetuneConfig:
     curriculum_floor: float = 0.05
     curriculum_decay: float = 0.8
     curriculum_speed_bins: int = 3
+    curriculum_lateral_bins: int = 0
     first_switch: tuple[float, float] = (2.0, 3.0)
     second_switch_share: float = 0.5
     second_gap: tuple[float, float] = (1.0, 2.0)
@@ -122,7 +126,7 @@ class FinetuneConfig:
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} must be at least 1")
-        for name in ("seed", "eval_seed"):
+        for name in ("seed", "eval_seed", "curriculum_lateral_bins"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)} must be a non-negative integer")
         if self.eval_every < 0 or self.eval_episodes < 1:

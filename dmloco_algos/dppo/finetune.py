@@ -57,6 +57,7 @@ def make_training_task(config: FinetuneConfig) -> TransitionMixTask:
         second_gap=config.second_gap,
         speed_range=config.speed_range,
         speed_bins=config.curriculum_speed_bins,
+        lateral_bins=config.curriculum_lateral_bins or TransitionMixTask.lateral_bins,
     )
 
 
@@ -187,6 +188,8 @@ class FinetuneCallback(BaseCallback):
             self.curriculum.update(self.locals["episodes"].transitions)
             self.curriculum.steer(self.task)
             row["curriculum_max_fall_rate"] = round(float(self.curriculum.fall_rates.max()), 4)
+            if self.curriculum.velocity is not None:
+                row["curriculum_max_velocity_fall_rate"] = round(float(self.curriculum.velocity.fall_rates.max()), 4)
         if self.config.eval_every and model.iteration % self.config.eval_every == 0:
             row["eval_transition_success_1.0"] = self.evaluate()
             model.logger.record("eval/transition_success_1.0", row["eval_transition_success_1.0"])
@@ -256,7 +259,11 @@ def _curriculum(config: FinetuneConfig, run_dir: Path, resume: bool) -> FailureC
             raise ValueError(f"--resume of a curriculum run, but {path} is missing (the checkpoint has no curriculum)")
         return FailureCurriculum.from_state_dict(json.loads(path.read_text()))
     return FailureCurriculum(
-        config.speed_range, config.curriculum_speed_bins, floor=config.curriculum_floor, decay=config.curriculum_decay
+        config.speed_range,
+        config.curriculum_speed_bins,
+        floor=config.curriculum_floor,
+        decay=config.curriculum_decay,
+        lateral_bins=config.curriculum_lateral_bins,
     )
 
 

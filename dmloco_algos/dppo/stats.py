@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -44,22 +44,38 @@ class UpdateStats:
             logger.record(f"train/ratio_max_dev_step{i}", max(devs) if devs else float("nan"))
 
 
+class EndedEpisode(NamedTuple):
+    """One ended rollout episode: its first goal, the gait it was first switched to, and whether it fell."""
+
+    first: int
+    """The first gait (index into ``GAITS``)."""
+    second: int
+    """The gait of the first switch; -1 when the gait never changed."""
+    speed: float
+    """The first command's forward speed ``vx``, m/s."""
+    lateral: float
+    """The first command's lateral speed ``vy``, m/s."""
+    turn: float
+    """The first command's yaw rate ``wz``, rad/s."""
+    fell: bool
+
+
 class EpisodeTally:
     """Success of the rollout's episodes: no fall; and, for episodes whose gait changed, no fall after the change.
 
-    :attr:`transitions` lists every ended episode as ``(first gait, second gait, forward speed, fell)``,
-    the second gait -1 when the gait never changed (what :class:`FailureCurriculum` counts).
+    :attr:`transitions` lists every ended episode as an :class:`EndedEpisode` (what
+    :class:`~dmloco_algos.dppo.curriculum.FailureCurriculum` counts).
     """
 
     def __init__(self, num_envs: int) -> None:
         self.gait = np.zeros(num_envs, dtype=np.int64)
         self.first = np.zeros(num_envs, dtype=np.int64)
         self.second = np.full(num_envs, -1, dtype=np.int64)
-        self.speed = np.zeros(num_envs)
+        self.command = np.zeros((num_envs, 3))
         self.switched = np.zeros(num_envs, dtype=bool)
         self.returns = np.zeros(num_envs)
         self.ended: list[tuple[bool, bool, float]] = []
-        self.transitions: list[tuple[int, int, float, bool]] = []
+        self.transitions: list[EndedEpisode] = []
 
     @staticmethod
     def _goal(obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -67,7 +83,7 @@ class EpisodeTally:
 
     def _begin(self, obs: dict[str, np.ndarray], rows: np.ndarray | slice) -> None:
         command, gait = self._goal(obs)
-        self.first[rows], self.speed[rows] = gait[rows], command[rows, 0]
+        self.first[rows], self.command[rows] = gait[rows], command[rows]
         self.second[rows] = -1
         self.switched[rows] = False
         self.returns[rows] = 0.0
@@ -84,7 +100,8 @@ class EpisodeTally:
         self.switched |= changed
         for i in np.flatnonzero(done):
             self.ended.append((bool(fell[i]), bool(self.switched[i]), float(self.returns[i])))
-            self.transitions.append((int(self.first[i]), int(self.second[i]), float(self.speed[i]), bool(fell[i])))
+            vx, vy, wz = (float(v) for v in self.command[i])
+            self.transitions.append(EndedEpisode(int(self.first[i]), int(self.second[i]), vx, vy, wz, bool(fell[i])))
         self._begin(obs, done)
         self.gait = gait
 
