@@ -6,11 +6,17 @@ Runs the velocity protocol (the episodes of ``dmloco evaluate --episodes 100 --s
 for each episode that ended in a fall, its ``(vx, vy, wz)`` command and the fall time. It prints a
 Markdown table and writes the JSON. Use a seed that no reported figure uses: this is for finding
 where a policy fails, not for scoring it.
+
+``--nominal friction added_mass`` fixes those domain-randomization ranges at the nominal robot's
+values (``--nominal all``: every range) on the same episodes: a fixed range still takes its draw,
+so the commands and the other ranges' values do not change. It tells which randomized quantity
+the falls need.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -22,6 +28,9 @@ from dmloco_algos.registry import load_policy
 from dmloco_gym import registration
 from dmloco_gym.evaluation import GAITS, episode_seed, fall_times, gait_index, rollout
 from dmloco_gym.io import atomic_write_text
+from dmloco_gym.randomization import DomainRandomization
+
+RANGES: tuple[str, ...] = tuple(field.name for field in dataclasses.fields(DomainRandomization))
 
 
 def parse_args() -> argparse.Namespace:
@@ -30,13 +39,29 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=3, help="protocol seed (not a reported one)")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per gait")
     parser.add_argument("--gaits", nargs="+", default=list(GAITS), choices=GAITS, help="gaits to run (default: all)")
+    parser.add_argument(
+        "--nominal", nargs="+", default=[], choices=("all", *RANGES), help="randomization ranges fixed at nominal"
+    )
     parser.add_argument("--json", type=Path, default=None, help="write the falls here")
     return parser.parse_args()
 
 
-def gait_falls(policy: Any, gait: str, episodes: int, seed: int) -> dict[str, Any]:
+def randomization(nominal: list[str]) -> DomainRandomization:
+    """The env's training ranges with those named in ``nominal`` fixed at the nominal robot's values."""
+    fixed = RANGES if "all" in nominal else nominal
+    return dataclasses.replace(
+        DomainRandomization(), **{name: getattr(DomainRandomization.nominal(), name) for name in fixed}
+    )
+
+
+def gait_falls(
+    policy: Any, gait: str, episodes: int, seed: int, ranges: DomainRandomization | None = None
+) -> dict[str, Any]:
     """The commands and fall times of one gait's fallen episodes, and the mean |command| of the others."""
-    records = rollout(policy, registration.env_id(gait), episodes, episode_seed(seed, gait_index(gait)))
+    env_options = None if ranges is None else {"randomization": ranges}
+    records = rollout(
+        policy, registration.env_id(gait), episodes, episode_seed(seed, gait_index(gait)), env_options=env_options
+    )
     command, fell = records.command[0], records.terminated
     return {
         "episodes": int(fell.size),
@@ -61,11 +86,13 @@ def main() -> None:
     args = parse_args()
     torch.set_num_threads(1)
     policy = load_policy(args.policy)
-    falls = {gait: gait_falls(policy, gait, args.episodes, args.seed) for gait in args.gaits}
+    ranges = randomization(args.nominal) if args.nominal else None
+    falls = {gait: gait_falls(policy, gait, args.episodes, args.seed, ranges) for gait in args.gaits}
     print(markdown(falls))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.json, json.dumps({"policy": args.policy, "seed": args.seed, "falls": falls}, indent=1))
+        result = {"policy": args.policy, "seed": args.seed, "nominal": args.nominal, "falls": falls}
+        atomic_write_text(args.json, json.dumps(result, indent=1))
 
 
 if __name__ == "__main__":

@@ -104,7 +104,9 @@ def test_velocity_cells_count_only_episodes_that_never_switched_and_are_not_pure
     assert np.array_equal(again.velocity.weights, curriculum.velocity.weights)
     with pytest.raises(ValueError, match="lateral bins"):
         curriculum.steer(TransitionMixTask(lateral_bins=3))
-    old_run = {key: value for key, value in curriculum.state_dict().items() if not key.startswith(("lateral", "velocity"))}
+    old_run = {
+        key: value for key, value in curriculum.state_dict().items() if not key.startswith(("lateral", "velocity"))
+    }
     assert FailureCurriculum.from_state_dict(old_run).velocity is None  # a run checkpointed before velocity cells
 
 

@@ -56,6 +56,19 @@ def test_resume_refuses_a_changed_config(tmp_path):
         finetune(FinetuneConfig(timesteps=16, learning_rate=1e-3, **TINY), tmp_path, resume=True, progress=False)
 
 
+def test_resume_refuses_a_start_policy_whose_weights_changed(tmp_path):
+    import shutil
+
+    from dmloco_algos.common.assets import ASSETS_DIR
+
+    start = tmp_path / "start.pt"
+    shutil.copy(ASSETS_DIR / "dmloco_pretrained.pt", start)
+    finetune(FinetuneConfig(policy=str(start), timesteps=8, **TINY), tmp_path / "run", progress=False)
+    shutil.copy(ASSETS_DIR / "dmloco_finetuned.pt", start)  # the same path, re-shipped with other weights
+    with pytest.raises(ValueError, match="not the ones this run started from"):
+        finetune(FinetuneConfig(policy=str(start), timesteps=16, **TINY), tmp_path / "run", resume=True, progress=False)
+
+
 def test_the_exported_policy_acts_exactly_like_the_finetuned_actor_at_evaluation(tmp_path):
     finetune(FinetuneConfig(timesteps=8, **TINY), tmp_path, progress=False)
     model = DPPO.load(tmp_path / CHECKPOINT, device="cpu")

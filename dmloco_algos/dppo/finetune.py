@@ -10,6 +10,7 @@ finetuned policy in the diffusion-policy format that ``dmloco evaluate`` loads) 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from dataclasses import asdict, fields
@@ -39,6 +40,7 @@ CHECKPOINT = "checkpoint.zip"
 POLICY = "policy.pt"
 PROGRESS = "progress.jsonl"
 CURRICULUM = "curriculum.json"
+START_POLICY = "start_policy.json"
 
 
 def gait_keeping_scales(scale: float) -> dict[str, float] | None:
@@ -91,6 +93,31 @@ def pretrained_diffusion_policy(name_or_path: str) -> DiffusionPolicy:
     if not isinstance(policy, DiffusionPolicy):
         raise ValueError(f"--policy {name_or_path!r} is not a diffusion policy; DPPO finetunes one")
     return policy
+
+
+def weights_digest(policy: DiffusionPolicy) -> str:
+    """sha256 of a policy's weights and buffers (normalizer included), in ``state_dict`` order."""
+    digest = hashlib.sha256()
+    for name, tensor in policy.state_dict().items():
+        digest.update(name.encode())
+        digest.update(tensor.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
+def _checked_start_policy(run_dir: Path, config: FinetuneConfig, pretrained: DiffusionPolicy, resume: bool) -> None:
+    """Record the weights the run starts from; on ``--resume``, refuse others (a name such as ``dmloco``
+    may have been re-shipped since the run began, which would change the export's frozen reference)."""
+    path, digest = run_dir / START_POLICY, weights_digest(pretrained)
+    if resume and path.exists() and (run_dir / CHECKPOINT).exists():
+        started = json.loads(path.read_text())
+        if started["weights_sha256"] != digest:
+            raise ValueError(
+                f"--resume with --policy {config.policy!r} whose weights (sha256 {digest[:12]}) are not the ones "
+                f"this run started from ({started['policy']!r}, sha256 {started['weights_sha256'][:12]}); "
+                "pass the file the run started from"
+            )
+        return
+    atomic_write_json(path, {"policy": config.policy, "weights_sha256": digest})
 
 
 def build_model(
@@ -275,6 +302,7 @@ def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, 
     run_dir.mkdir(parents=True, exist_ok=True)
     _checked_config(run_dir, config, resume)
     pretrained = pretrained_diffusion_policy(config.policy)
+    _checked_start_policy(run_dir, config, pretrained, resume)
     task = make_training_task(config)
     env = make_training_env(config, pretrained.layout.history_length, task)
     curriculum = _curriculum(config, run_dir, resume)
