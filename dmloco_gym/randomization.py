@@ -82,6 +82,19 @@ class DomainRandomization:
         values["obs_delay"] = float(np.round(values["obs_delay"]))
         return values
 
+    def widened(self, scale: float) -> DomainRandomization:
+        """These ranges with each half-width times ``scale`` about its midpoint (ranges that must not go
+        below zero are cut at zero; a fixed range stays fixed)."""
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"randomization scale={scale} must be a positive, finite number")
+        ranges = {}
+        for field in fields(self):
+            low, high = getattr(self, field.name)
+            middle, half = (low + high) / 2, (high - low) / 2 * scale
+            floor = 0.0 if field.name in NON_NEGATIVE else -np.inf
+            ranges[field.name] = (float(max(floor, middle - half)), float(middle + half))
+        return DomainRandomization(**ranges)
+
     def as_dict(self) -> dict[str, Range]:
         """The ranges as a plain dict (for dataset metadata and docs)."""
         return asdict(self)

@@ -138,3 +138,16 @@ def test_the_gait_keeping_term_adds_the_contact_schedule_penalties_to_the_tracki
 def test_finetune_config_refuses_a_bad_value_naming_it(field, value):
     with pytest.raises(ValueError, match=field):
         FinetuneConfig(**{field: value})
+
+
+def test_randomization_scale_widens_every_training_range_about_its_middle():
+    from dmloco_algos.dppo.finetune import training_randomization
+    from dmloco_gym.randomization import DomainRandomization
+
+    assert training_randomization(FinetuneConfig()) is None
+    wide = training_randomization(FinetuneConfig(randomization_scale=1.5))
+    assert wide.friction == pytest.approx((0.3125, 1.4375)) and wide.added_mass == pytest.approx((-2.0, 4.0))
+    assert wide.action_delay == (0.0, 0.0)  # a fixed range stays fixed
+    assert DomainRandomization(friction=(0.1, 0.5)).widened(3.0).friction == (0.0, pytest.approx(0.9))
+    with pytest.raises(ValueError, match="randomization_scale=0"):
+        FinetuneConfig(randomization_scale=0.0)

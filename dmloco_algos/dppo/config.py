@@ -58,6 +58,8 @@ class FinetuneConfig:
     :param second_switch_share: share of transition episodes with a second switch.
     :param second_gap: window of the time from the first switch to the second, seconds.
     :param randomize: domain randomization (on: the env's training ranges).
+    :param randomization_scale: with ``randomize``, each range's half-width times this about its
+        midpoint (:meth:`~dmloco_gym.randomization.DomainRandomization.widened`; 1: the env's ranges).
     :param train_threads: PyTorch threads of the update.
     :param checkpoint_every: iterations between checkpoints.
     :param eval_every: iterations between transition evaluations at 1.0 m/s (0: none).
@@ -97,6 +99,7 @@ class FinetuneConfig:
     second_switch_share: float = 0.5
     second_gap: tuple[float, float] = (1.0, 2.0)
     randomize: bool = True
+    randomization_scale: float = 1.0
     train_threads: int = 2
     checkpoint_every: int = 5
     eval_every: int = 10
@@ -113,6 +116,8 @@ class FinetuneConfig:
             raise ValueError(
                 f"speed_range={self.speed_range} must satisfy 0 <= low <= high <= {MAX_TRANSITION_SPEED} m/s"
             )
+        if not self.randomization_scale > 0.0:
+            raise ValueError(f"randomization_scale={self.randomization_scale} must be positive")
         if not self.gait_keeping <= 0.0:
             raise ValueError(f"gait_keeping={self.gait_keeping} must be <= 0 (it scales a penalty)")
         for name in (

@@ -32,6 +32,7 @@ from dmloco_algos.dppo.dppo import DPPO
 from dmloco_algos.dppo.policy import DenoisingNoise
 from dmloco_gym.evaluation import evaluate_transition
 from dmloco_gym.io import atomic_write, atomic_write_json
+from dmloco_gym.randomization import DomainRandomization
 from dmloco_gym.registration import env_id
 from dmloco_gym.tasks import TransitionMixTask
 from dmloco_gym.wrappers import VectorFrameHistory
@@ -63,6 +64,11 @@ def make_training_task(config: FinetuneConfig) -> TransitionMixTask:
     )
 
 
+def training_randomization(config: FinetuneConfig) -> DomainRandomization | None:
+    """The finetuning env's randomization ranges (``None``: the env's own)."""
+    return None if config.randomization_scale == 1.0 else DomainRandomization().widened(config.randomization_scale)
+
+
 def make_training_env(config: FinetuneConfig, history_length: int, task: TransitionMixTask | None = None) -> SB3VecEnv:
     """The finetuning env: the transition-mix task, tracking reward, falls terminate, SAME_STEP autoreset.
 
@@ -79,6 +85,7 @@ def make_training_env(config: FinetuneConfig, history_length: int, task: Transit
         reward="tracking",
         reward_scales=gait_keeping_scales(config.gait_keeping),
         randomize=config.randomize,
+        randomization=training_randomization(config),
         num_threads=1,
     )
     return SB3VecEnv(VectorFrameHistory(env, history_length))
