@@ -93,7 +93,8 @@ class FailureCurriculum:
         self.cells = transition_cells(speed_bins)
         self._index = {cell: i for i, cell in enumerate(self.cells)}
         self.transition = DecayedFallRates(len(self.cells), floor, decay)
-        self.velocity = DecayedFallRates(len(velocity_cells(lateral_bins)), floor, decay) if lateral_bins else None
+        self._velocity_index = {cell: i for i, cell in enumerate(velocity_cells(lateral_bins))}
+        self.velocity = DecayedFallRates(len(self._velocity_index), floor, decay) if lateral_bins else None
 
     @property
     def episodes(self) -> np.ndarray:
@@ -127,7 +128,7 @@ class FailureCurriculum:
         if not self.lateral_bins or episode.second >= 0 or (episode.lateral == 0.0 and episode.turn == 0.0):
             return None
         bin_ = speed_bin(episode.lateral, VY_RANGE, self.lateral_bins)
-        return None if bin_ is None else episode.first * self.lateral_bins + bin_
+        return None if bin_ is None else self._velocity_index[(episode.first, bin_)]
 
     def update(self, episodes: Iterable[EndedEpisode]) -> None:
         """Count one rollout's ended episodes."""
