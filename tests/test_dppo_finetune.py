@@ -50,6 +50,17 @@ def test_a_killed_run_resumed_from_its_checkpoint_ends_exactly_like_an_uninterru
     assert json.loads((tmp_path / "killed" / "state.json").read_text())["timesteps"] == 24
 
 
+def test_a_resumed_copy_of_a_run_logs_to_its_own_tensorboard_folder(tmp_path):
+    import shutil
+
+    finetune(FinetuneConfig(timesteps=8, **TINY), tmp_path / "original", progress=False)
+    shutil.copytree(tmp_path / "original", tmp_path / "copy")
+    before = sorted((tmp_path / "original" / "tb").rglob("events.out.tfevents.*"))
+    finetune(FinetuneConfig(timesteps=16, **TINY), tmp_path / "copy", resume=True, progress=False)
+    assert sorted((tmp_path / "original" / "tb").rglob("events.out.tfevents.*")) == before
+    assert len(list((tmp_path / "copy" / "tb").rglob("events.out.tfevents.*"))) == len(before) + 1
+
+
 def test_resume_refuses_a_changed_config(tmp_path):
     finetune(FinetuneConfig(timesteps=8, **TINY), tmp_path, progress=False)
     with pytest.raises(ValueError, match="learning_rate"):

@@ -320,6 +320,7 @@ def finetune(config: FinetuneConfig, run_dir: str | Path, resume: bool = False, 
     if resume and checkpoint.exists():
         model = DPPO.load(checkpoint, env=env, device="cpu")
         model.train_threads = config.train_threads
+        model.tensorboard_log = str(run_dir / "tb")  # the checkpoint holds the path of the run it came from
         wall_before = json.loads((run_dir / "state.json").read_text())["wall_time_s"]
         print(f"resuming at iteration {model.iteration} ({model.num_timesteps} steps)")
     else:
