@@ -1,23 +1,16 @@
 """examples/average_policies.py: the averaged checkpoint's weights are the element-wise mean, and it loads."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 from diffusion_helpers import tiny_policy
+from example_helpers import load_example
 
 from dmloco_algos.diffusion.policy import DiffusionPolicy
-
-SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "average_policies.py"
 
 
 @pytest.fixture(scope="module")
 def soup():
-    spec = importlib.util.spec_from_file_location("average_policies", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_example("average_policies")
 
 
 def test_the_average_of_two_checkpoints_is_their_element_wise_mean_and_loads(soup, tmp_path):

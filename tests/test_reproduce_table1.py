@@ -1,22 +1,14 @@
 """examples/reproduce_table1.py: methods without a result show as "not yet run", never as a number."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "reproduce_table1.py"
+from example_helpers import load_example
 
 
 @pytest.fixture(scope="module")
 def table1():
-    spec = importlib.util.spec_from_file_location("reproduce_table1", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
+    return load_example("reproduce_table1")
 
 
 def _result(success: float, mse: float, task: str = "velocity") -> dict:
