@@ -42,11 +42,16 @@ class GoalChange:
 
 @dataclass(frozen=True)
 class GoalSchedule:
-    """One episode's goals: the first goal and the changes that follow it (sorted by step)."""
+    """One episode's goals: the first goal and the changes that follow it (sorted by step).
+
+    ``horizon``: the episode's own time limit in control steps (``truncated`` there, before the
+    env's limit when shorter); ``None``: only the env's limit.
+    """
 
     command: tuple[float, float, float]
     gait: int
     changes: tuple[GoalChange, ...] = field(default_factory=tuple)
+    horizon: int | None = None
 
 
 def sample_command(rng: np.random.Generator, mode: str = "uniform") -> tuple[float, float, float]:
@@ -219,6 +224,9 @@ class TransitionMixTask(Task):
     to a third gait ``second_gap`` seconds later.
 
     :param velocity_share: share of velocity-protocol episodes, in [0, 1].
+    :param velocity_horizon: the velocity episodes' own time limit, seconds (their
+        :attr:`GoalSchedule.horizon`): shorter episodes put more starts from standing into the same
+        samples. ``None``: they run to the env's limit, as the transition episodes do.
     :param speed_range: forward speeds of transition episodes, m/s.
     :param first_switch: window of the first switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch, in [0, 1].
@@ -237,6 +245,7 @@ class TransitionMixTask(Task):
     """
 
     velocity_share: float = 0.2
+    velocity_horizon: float | None = None
     speed_range: tuple[float, float] = (0.1, 1.0)
     first_switch: tuple[float, float] = (1.0, 2.0)
     second_switch_share: float = 0.5
@@ -251,6 +260,8 @@ class TransitionMixTask(Task):
         for share in ("velocity_share", "second_switch_share"):
             if not 0.0 <= getattr(self, share) <= 1.0:
                 raise ValueError(f"{share}={getattr(self, share)} must be in [0, 1]")
+        if self.velocity_horizon is not None and not 0.0 < self.velocity_horizon < np.inf:
+            raise ValueError(f"velocity_horizon={self.velocity_horizon} must be a positive number of seconds or None")
         for window in ("speed_range", "first_switch", "second_gap"):
             low, high = getattr(self, window)
             if not 0.0 <= low <= high:
@@ -266,15 +277,16 @@ class TransitionMixTask(Task):
             check_velocity_weights(self.velocity_weights, self.lateral_bins)
 
     def _draw_velocity(self, rng: np.random.Generator) -> GoalSchedule:
-        """A velocity-protocol episode: one gait and command, no switch."""
+        """A velocity-protocol episode: one gait and command, no switch, ``velocity_horizon`` long."""
+        horizon = None if self.velocity_horizon is None else _step(self.velocity_horizon)
         if self.velocity_weights is None:
             gait = int(rng.integers(len(GAITS)))
-            return GoalSchedule(sample_command(rng, "uniform"), gait)
+            return GoalSchedule(sample_command(rng, "uniform"), gait, horizon=horizon)
         weights = check_velocity_weights(self.velocity_weights, self.lateral_bins)
         gait, bin_ = velocity_cells(self.lateral_bins)[int(rng.choice(len(weights), p=weights))]
         vx, _, wz = sample_command(rng, "uniform")
         edges = speed_bin_edges(VY_RANGE, self.lateral_bins)
-        return GoalSchedule((vx, float(rng.uniform(edges[bin_], edges[bin_ + 1])), wz), gait)
+        return GoalSchedule((vx, float(rng.uniform(edges[bin_], edges[bin_ + 1])), wz), gait, horizon=horizon)
 
     def _draw_cell(self, rng: np.random.Generator) -> tuple[int, int, float]:
         """First gait, second gait and forward speed of a transition episode."""

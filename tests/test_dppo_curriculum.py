@@ -132,3 +132,11 @@ def test_a_curriculum_run_resumes_exactly_and_checkpoints_its_counts(tmp_path, t
 def test_the_config_refuses_negative_lateral_bins():
     with pytest.raises(ValueError, match="curriculum_lateral_bins=-1"):
         FinetuneConfig(curriculum_lateral_bins=-1)
+
+
+def test_the_finetune_config_gives_the_task_its_velocity_horizon():
+    from dmloco_algos.dppo.config import FinetuneConfig
+    from dmloco_algos.dppo.finetune import make_training_task
+
+    assert make_training_task(FinetuneConfig(velocity_horizon=2.0)).velocity_horizon == 2.0
+    assert make_training_task(FinetuneConfig()).velocity_horizon is None

@@ -92,3 +92,58 @@ def test_velocity_weights_draw_only_the_weighted_gait_and_lateral_bin():
         TransitionMixTask(velocity_weights=[1.0] * 12, lateral_bins=4)
     with pytest.raises(ValueError, match="lateral_bins=0"):
         TransitionMixTask(lateral_bins=0)
+
+
+def test_velocity_horizon_shortens_only_the_velocity_episodes():
+    task = TransitionMixTask(velocity_share=0.5, velocity_horizon=2.0)
+    schedules = _schedules(task, 400)
+    velocity = [s for s in schedules if not s.changes]
+    assert velocity and all(s.horizon == round(2.0 / CONTROL_DT) for s in velocity)
+    assert all(s.horizon is None for s in schedules if s.changes)
+    assert all(s.horizon is None for s in _schedules(TransitionMixTask(velocity_share=1.0), 50))
+
+
+@pytest.mark.parametrize("horizon", [0.0, -1.0, float("nan"), float("inf")])
+def test_a_velocity_horizon_that_is_not_a_positive_time_is_refused_by_name(horizon):
+    with pytest.raises(ValueError, match=f"velocity_horizon={horizon}"):
+        TransitionMixTask(velocity_horizon=horizon)
+
+
+def _short_velocity_task() -> TransitionMixTask:
+    return TransitionMixTask(velocity_share=1.0, velocity_horizon=5 * CONTROL_DT)
+
+
+def test_a_single_env_truncates_an_episode_at_its_own_horizon():
+    import gymnasium as gym
+
+    from dmloco_gym.registration import env_id
+
+    env = gym.make(env_id("multigait"), task=_short_velocity_task(), randomize=False)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(12))[2:4] for _ in range(5)]
+    assert ends == [(False, False)] * 4 + [(False, True)]
+
+
+def test_a_vector_env_truncates_each_robot_at_its_own_horizon_and_bootstraps_it():
+    import gymnasium as gym
+
+    from dmloco_gym.registration import env_id
+
+    env = gym.make_vec(
+        env_id("multigait"),
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode="SameStep",
+        max_episode_steps=250,
+        task=_short_velocity_task(),
+        randomize=False,
+        num_threads=1,
+    )
+    env.reset(seed=0)
+    for _ in range(4):
+        _, _, terminated, truncated, info = env.step(np.zeros((2, 12)))
+        assert not (terminated | truncated).any()
+    _, _, terminated, truncated, info = env.step(np.zeros((2, 12)))
+    assert truncated.all() and not terminated.any()
+    assert all(obs is not None for obs in info["final_obs"])  # the value of the last observation is bootstrapped
+    assert (env.unwrapped.batch.step_count == 0).all()  # and both robots started over

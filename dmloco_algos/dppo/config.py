@@ -40,6 +40,9 @@ class FinetuneConfig:
     :param min_logprob_std: floor of the log-prob std (0.1).
     :param ft_denoising_steps: finetuned last DDIM steps (5: all).
     :param velocity_share: share of omnidirectional velocity-protocol episodes.
+    :param velocity_horizon: the velocity episodes' own length, seconds (truncated there, the value
+        bootstrapped): more starts from standing in the same samples, where the velocity protocol's
+        falls are. ``None``: ``n_steps`` long, as the transition episodes.
     :param speed_range: forward speeds of the transition episodes, m/s (the protocol's range).
     :param gait_keeping: the one gait-keeping term: this scale (a penalty, so <= 0) on both
         contact-schedule terms (foot force in swing, foot speed in stance) added to the tracking
@@ -88,6 +91,7 @@ class FinetuneConfig:
     min_logprob_std: float = 0.1
     ft_denoising_steps: int = 5
     velocity_share: float = 0.2
+    velocity_horizon: float | None = None
     speed_range: tuple[float, float] = (0.1, 1.0)
     gait_keeping: float = 0.0
     curriculum: bool = False

@@ -55,6 +55,7 @@ def make_training_task(config: FinetuneConfig) -> TransitionMixTask:
     """The finetuning task: gait switches at random times and forward speeds, velocity episodes beside."""
     return TransitionMixTask(
         velocity_share=config.velocity_share,
+        velocity_horizon=config.velocity_horizon,
         first_switch=config.first_switch,
         second_switch_share=config.second_switch_share,
         second_gap=config.second_gap,

@@ -81,7 +81,8 @@ class AliengoEnv(gym.Env):
     ## Episode End
     ``terminated`` on a fall (trunk, hip or thigh touches the ground, tilt over 1 rad, base below
     0.2 m) or a diverged simulation; ``info["termination_reason"]`` says which. ``truncated`` at
-    the registered time limit (500 steps = 10 s). A diverged step (a non-finite state or reward, or
+    the registered time limit (500 steps = 10 s), or sooner where the task gives the episode its own
+    (:attr:`~dmloco_gym.tasks.GoalSchedule.horizon`). A diverged step (a non-finite state or reward, or
     MuJoCo resetting an unstable simulation) is reported from the safe reset pose: its
     observation, reward and info are finite.
 
@@ -118,7 +119,9 @@ class AliengoEnv(gym.Env):
     def step(self, action: np.ndarray):
         result = self.batch.step(check_actions(action, (aliengo.NUM_JOINTS,))[None])
         info = index_info({**self.batch.info(), **result.info}, 0)
-        return self._observation(), float(result.reward[0]), bool(result.terminated[0]), False, info
+        terminated = bool(result.terminated[0])
+        truncated = bool(self.batch.past_horizon()[0]) and not terminated
+        return self._observation(), float(result.reward[0]), terminated, truncated, info
 
     def set_goal(self, command: Sequence[float], gait: str | int) -> None:
         """Change the commanded velocity ``(vx, vy, wz)`` and gait from now on."""

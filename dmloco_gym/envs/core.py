@@ -103,6 +103,8 @@ class AliengoBatch:
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
         self._pending: list[list] = [[] for _ in range(n)]
         self._next_change = np.full(n, np.iinfo(np.int64).max)
+        self.horizon = np.full(n, np.iinfo(np.int64).max)
+        """(N,) each episode's own time limit in control steps (:attr:`GoalSchedule.horizon`; int64 max: none)."""
         self.randomization_values: dict[str, np.ndarray] = {
             key: np.zeros((n, 3) if key == "com_offset" else n) for key in self.randomization.as_dict()
         }
@@ -167,6 +169,7 @@ class AliengoBatch:
         self.set_goal(i, goals.command, goals.gait)
         self._pending[i] = list(goals.changes)
         self._next_change[i] = goals.changes[0].step if goals.changes else np.iinfo(np.int64).max
+        self.horizon[i] = np.iinfo(np.int64).max if goals.horizon is None else goals.horizon
 
         qpos = aliengo.default_qpos()
         qpos[7:] += rng.uniform(-0.05, 0.05, size=aliengo.NUM_JOINTS)
@@ -325,6 +328,10 @@ class AliengoBatch:
     def observation(self) -> dict[str, np.ndarray]:
         """The latest observation of every robot."""
         return self._observation
+
+    def past_horizon(self) -> np.ndarray:
+        """(N,) bool: the robots whose episode reached its own time limit (:attr:`horizon`)."""
+        return self.step_count >= self.horizon
 
     def info(self) -> dict[str, Any]:
         """Per-robot quantities of the latest step (batched arrays), reward terms excluded."""

@@ -28,7 +28,8 @@ class AliengoVectorEnv(VectorEnv):
 
     :param num_envs: number of robots.
     :param max_episode_steps: time limit in control steps (``truncated`` after it); the
-        registration passes 500 (10 s).
+        registration passes 500 (10 s). A task's episode may also end sooner at its own
+        :attr:`~dmloco_gym.tasks.GoalSchedule.horizon`.
     :param autoreset_mode: Gymnasium's ``NEXT_STEP`` (default: the step after an episode ends
         resets that robot and ignores its action) or ``SAME_STEP`` (reset at once; the last
         observations are in ``info["final_obs"]``, an object array of per-robot dicts, and the
@@ -144,9 +145,10 @@ class AliengoVectorEnv(VectorEnv):
         actions = check_actions(actions, (self.num_envs, aliengo.NUM_JOINTS))
         result = self.batch.step(actions)
         reward, terminated = result.reward, result.terminated
-        truncated = np.zeros(self.num_envs, dtype=bool)
+        truncated = self.batch.past_horizon()
         if self.max_episode_steps is not None:
-            truncated = (self.batch.step_count >= self.max_episode_steps) & ~terminated
+            truncated |= self.batch.step_count >= self.max_episode_steps
+        truncated &= ~terminated
         raw_info = {**self.batch.info(), **result.info}
         info = self._info(raw_info)
 
