@@ -227,6 +227,11 @@ class TransitionMixTask(Task):
     :param velocity_horizon: the velocity episodes' own time limit, seconds (their
         :attr:`GoalSchedule.horizon`): shorter episodes put more starts from standing into the same
         samples. ``None``: they run to the env's limit, as the transition episodes do.
+    :param goal_pool: fixed ``((vx, vy, wz), gait)`` goals (e.g. the language corpus' training
+        instructions: commands at the ranges' edges, on one axis, as people give them); each is
+        validated.
+    :param goal_pool_share: share of the velocity episodes whose goal is drawn uniformly from
+        ``goal_pool`` instead of the protocol's, in [0, 1] (above 0 needs a pool).
     :param speed_range: forward speeds of transition episodes, m/s.
     :param first_switch: window of the first switch, seconds after reset.
     :param second_switch_share: share of transition episodes with a second switch, in [0, 1].
@@ -246,6 +251,8 @@ class TransitionMixTask(Task):
 
     velocity_share: float = 0.2
     velocity_horizon: float | None = None
+    goal_pool: Sequence[tuple[Sequence[float], int]] = ()
+    goal_pool_share: float = 0.0
     speed_range: tuple[float, float] = (0.1, 1.0)
     first_switch: tuple[float, float] = (1.0, 2.0)
     second_switch_share: float = 0.5
@@ -257,11 +264,16 @@ class TransitionMixTask(Task):
     name: str = "transition-mix"
 
     def __post_init__(self) -> None:
-        for share in ("velocity_share", "second_switch_share"):
+        for share in ("velocity_share", "second_switch_share", "goal_pool_share"):
             if not 0.0 <= getattr(self, share) <= 1.0:
                 raise ValueError(f"{share}={getattr(self, share)} must be in [0, 1]")
         if self.velocity_horizon is not None and not 0.0 < self.velocity_horizon < np.inf:
             raise ValueError(f"velocity_horizon={self.velocity_horizon} must be a positive number of seconds or None")
+        if self.goal_pool_share > 0.0 and not self.goal_pool:
+            raise ValueError(f"goal_pool_share={self.goal_pool_share} needs a non-empty goal_pool")
+        self.goal_pool = tuple(
+            (tuple(float(v) for v in validate_command(command)), resolve_gait(gait)) for command, gait in self.goal_pool
+        )
         for window in ("speed_range", "first_switch", "second_gap"):
             low, high = getattr(self, window)
             if not 0.0 <= low <= high:
@@ -279,6 +291,9 @@ class TransitionMixTask(Task):
     def _draw_velocity(self, rng: np.random.Generator) -> GoalSchedule:
         """A velocity-protocol episode: one gait and command, no switch, ``velocity_horizon`` long."""
         horizon = None if self.velocity_horizon is None else _step(self.velocity_horizon)
+        if self.goal_pool_share > 0.0 and rng.uniform() < self.goal_pool_share:
+            command, gait = self.goal_pool[int(rng.integers(len(self.goal_pool)))]
+            return GoalSchedule(command, gait, horizon=horizon)
         if self.velocity_weights is None:
             gait = int(rng.integers(len(GAITS)))
             return GoalSchedule(sample_command(rng, "uniform"), gait, horizon=horizon)

@@ -140,3 +140,12 @@ def test_the_finetune_config_gives_the_task_its_velocity_horizon():
 
     assert make_training_task(FinetuneConfig(velocity_horizon=2.0)).velocity_horizon == 2.0
     assert make_training_task(FinetuneConfig()).velocity_horizon is None
+
+
+def test_instruction_share_draws_velocity_goals_from_the_corpus_training_split():
+    from dmloco_algos.dppo.config import FinetuneConfig
+    from dmloco_algos.dppo.finetune import instruction_goals, make_training_task
+
+    task = make_training_task(FinetuneConfig(instruction_share=0.5))
+    assert task.goal_pool_share == 0.5 and len(task.goal_pool) == len(instruction_goals("train")) > 0
+    assert make_training_task(FinetuneConfig()).goal_pool == ()

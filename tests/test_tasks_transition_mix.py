@@ -147,3 +147,25 @@ def test_a_vector_env_truncates_each_robot_at_its_own_horizon_and_bootstraps_it(
     assert truncated.all() and not terminated.any()
     assert all(obs is not None for obs in info["final_obs"])  # the value of the last observation is bootstrapped
     assert (env.unwrapped.batch.step_count == 0).all()  # and both robots started over
+
+
+def test_a_goal_pool_gives_its_share_of_the_velocity_episodes_their_goals():
+    pool = [((-1.0, 0.0, 0.0), "bound"), ((0.0, 0.6, 0.0), "pace")]
+    task = TransitionMixTask(velocity_share=1.0, goal_pool=pool, goal_pool_share=0.5)
+    goals = [(s.command, s.gait) for s in _schedules(task, 1000)]
+    from_pool = [g for g in goals if g in {((-1.0, 0.0, 0.0), 1), ((0.0, 0.6, 0.0), 2)}]
+    assert abs(len(from_pool) / len(goals) - 0.5) < 0.05
+    assert {g for g in from_pool} == {((-1.0, 0.0, 0.0), 1), ((0.0, 0.6, 0.0), 2)}
+
+
+def test_a_goal_pool_share_without_a_pool_or_a_bad_pool_goal_is_refused_by_name():
+    with pytest.raises(ValueError, match="goal_pool_share=0.5 needs a non-empty goal_pool"):
+        TransitionMixTask(goal_pool_share=0.5)
+    with pytest.raises(ValueError, match="walk"):
+        TransitionMixTask(goal_pool=[((0.5, 0.0, 0.0), "walk")], goal_pool_share=0.5)
+
+
+def test_without_a_goal_pool_share_the_schedules_are_drawn_as_before():
+    pool = [((-1.0, 0.0, 0.0), "bound")]
+    plain, pooled = TransitionMixTask(), TransitionMixTask(goal_pool=pool, goal_pool_share=0.0)
+    assert _schedules(plain, 200) == _schedules(pooled, 200)

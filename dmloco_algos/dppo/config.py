@@ -43,6 +43,9 @@ class FinetuneConfig:
     :param velocity_horizon: the velocity episodes' own length, seconds (truncated there, the value
         bootstrapped): more starts from standing in the same samples, where the velocity protocol's
         falls are. ``None``: ``n_steps`` long, as the transition episodes.
+    :param instruction_share: share of the velocity episodes whose goal is a random instruction's of the
+        language corpus' training split (:func:`~dmloco_gym.language.load_corpus`; commands at the ranges'
+        edges, on one axis, as people give them), the rest the protocol's uniform goals (0: all uniform).
     :param speed_range: forward speeds of the transition episodes, m/s (the protocol's range).
     :param gait_keeping: the one gait-keeping term: this scale (a penalty, so <= 0) on both
         contact-schedule terms (foot force in swing, foot speed in stance) added to the tracking
@@ -92,6 +95,7 @@ class FinetuneConfig:
     ft_denoising_steps: int = 5
     velocity_share: float = 0.2
     velocity_horizon: float | None = None
+    instruction_share: float = 0.0
     speed_range: tuple[float, float] = (0.1, 1.0)
     gait_keeping: float = 0.0
     curriculum: bool = False

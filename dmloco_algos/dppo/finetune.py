@@ -51,11 +51,20 @@ def gait_keeping_scales(scale: float) -> dict[str, float] | None:
     return {"contact_schedule_force": scale, "contact_schedule_vel": scale}
 
 
+def instruction_goals(split: str = "train") -> list[tuple[tuple[float, float, float], str]]:
+    """The ``((vx, vy, wz), gait)`` goals of the language corpus' instructions in ``split``."""
+    from dmloco_gym.language import load_corpus
+
+    return [((item.vx, item.vy, item.wz), item.gait) for item in load_corpus()[split]]
+
+
 def make_training_task(config: FinetuneConfig) -> TransitionMixTask:
     """The finetuning task: gait switches at random times and forward speeds, velocity episodes beside."""
     return TransitionMixTask(
         velocity_share=config.velocity_share,
         velocity_horizon=config.velocity_horizon,
+        goal_pool=instruction_goals() if config.instruction_share > 0.0 else (),
+        goal_pool_share=config.instruction_share,
         first_switch=config.first_switch,
         second_switch_share=config.second_switch_share,
         second_gap=config.second_gap,
