@@ -251,7 +251,7 @@ class TransitionMixTask(Task):
 
     velocity_share: float = 0.2
     velocity_horizon: float | None = None
-    goal_pool: Sequence[tuple[Sequence[float], int]] = ()
+    goal_pool: Sequence[tuple[Sequence[float], int | str]] = ()
     goal_pool_share: float = 0.0
     speed_range: tuple[float, float] = (0.1, 1.0)
     first_switch: tuple[float, float] = (1.0, 2.0)

@@ -149,3 +149,11 @@ def test_instruction_share_draws_velocity_goals_from_the_corpus_training_split()
     task = make_training_task(FinetuneConfig(instruction_share=0.5))
     assert task.goal_pool_share == 0.5 and len(task.goal_pool) == len(instruction_goals("train")) > 0
     assert make_training_task(FinetuneConfig()).goal_pool == ()
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("instruction_share", 1.5), ("instruction_share", -0.1), ("velocity_horizon", 0.0)]
+)
+def test_the_config_refuses_a_bad_share_or_horizon_by_its_flag_name(field, value):
+    with pytest.raises(ValueError, match=f"{field}={value}"):
+        FinetuneConfig(**{field: value})

@@ -126,6 +126,10 @@ class FinetuneConfig:
             )
         if not self.randomization_scale > 0.0:
             raise ValueError(f"randomization_scale={self.randomization_scale} must be positive")
+        if not 0.0 <= self.instruction_share <= 1.0:
+            raise ValueError(f"instruction_share={self.instruction_share} must be in [0, 1]")
+        if self.velocity_horizon is not None and not 0.0 < self.velocity_horizon < float("inf"):
+            raise ValueError(f"velocity_horizon={self.velocity_horizon} must be a positive number of seconds or None")
         if not self.gait_keeping <= 0.0:
             raise ValueError(f"gait_keeping={self.gait_keeping} must be <= 0 (it scales a penalty)")
         for name in (
