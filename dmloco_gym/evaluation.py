@@ -349,6 +349,24 @@ def evaluate_transition(
     }
 
 
+def language_goals(
+    encoder: GoalEncoder, instructions: Sequence[Any], gait: str, episodes: int
+) -> tuple[list[Any], EvaluationGoals | None]:
+    """The language protocol's episodes of one gait: its instructions in turn, each episode commanded
+    (and scored) on the instruction's true goal and shown the goal ``encoder`` decodes from its text.
+    ``([], None)`` when no instruction has that gait."""
+    mine = [item for item in instructions if item.gait == gait]
+    if not mine:
+        return [], None
+    chosen = [mine[i % len(mine)] for i in range(episodes)]
+    goals = EvaluationGoals(
+        commands=np.array([[item.vx, item.vy, item.wz] for item in chosen]),
+        gaits=np.full(episodes, gait_index(gait)),
+        shown=np.asarray(encoder.encode([item.text for item in chosen]), dtype=np.float32),
+    )
+    return chosen, goals
+
+
 def evaluate_language(
     policy: PolicyLike,
     encoder: GoalEncoder,
@@ -366,15 +384,9 @@ def evaluate_language(
     """
     per_gait, pooled = {}, []
     for gait in GAITS:
-        mine = [item for item in instructions if item.gait == gait]
-        if not mine:
+        chosen, goals = language_goals(encoder, instructions, gait, episodes)
+        if not chosen:
             continue
-        chosen = [mine[i % len(mine)] for i in range(episodes)]
-        goals = EvaluationGoals(
-            commands=np.array([[item.vx, item.vy, item.wz] for item in chosen]),
-            gaits=np.full(episodes, gait_index(gait)),
-            shown=np.asarray(encoder.encode([item.text for item in chosen]), dtype=np.float32),
-        )
         records = rollout(
             policy,
             registration.env_id(gait),

@@ -11,6 +11,10 @@ where a policy fails, not for scoring it.
 values (``--nominal all``: every range) on the same episodes: a fixed range still takes its draw,
 so the commands and the other ranges' values do not change. It tells which randomized quantity
 the falls need.
+
+``--language`` runs DMLoco-lang's episodes instead (those of ``dmloco evaluate --policy dmloco-lang
+--task language --episodes 100 --seed S``: the corpus' test split, goals decoded by the policy's
+encoder) and records each fall's instruction, true goal and decoded goal.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ import torch
 
 from dmloco_algos.registry import load_policy
 from dmloco_gym import registration
-from dmloco_gym.evaluation import GAITS, episode_seed, fall_times, gait_index, rollout
+from dmloco_gym.evaluation import GAITS, episode_seed, fall_times, gait_index, language_goals, rollout
+from dmloco_gym.gaits import split_goal
 from dmloco_gym.io import atomic_write_text
 from dmloco_gym.randomization import DomainRandomization
 
@@ -42,6 +47,7 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument(
         "--nominal", nargs="+", default=[], choices=("all", *RANGES), help="randomization ranges fixed at nominal"
     )
+    parser.add_argument("--language", action="store_true", help="the language protocol's episodes (dmloco-lang)")
     parser.add_argument("--json", type=Path, default=None, help="write the falls here")
     return parser.parse_args()
 
@@ -71,6 +77,23 @@ def gait_falls(
     }
 
 
+def language_falls(policy: Any, gait: str, episodes: int, seed: int) -> dict[str, Any]:
+    """The instructions, true and decoded goals and fall times of one gait's fallen language-protocol episodes."""
+    from dmloco_gym.language import load_corpus
+
+    chosen, goals = language_goals(policy.encoder, load_corpus()["test"], gait, episodes)
+    records = rollout(policy, registration.env_id(gait), episodes, episode_seed(seed, gait_index(gait)), goals=goals)
+    fell = np.flatnonzero(records.terminated)
+    commands, gaits = split_goal(goals.shown)
+    return {
+        "episodes": int(records.terminated.size),
+        "commands": goals.commands[fell].round(3).tolist(),
+        "fall_times_s": fall_times(records).round(2).tolist(),
+        "instructions": [chosen[i].text for i in fell],
+        "decoded": [[*commands[i].round(3).tolist(), GAITS[int(gaits[i])]] for i in fell],
+    }
+
+
 def markdown(falls: dict[str, dict[str, Any]]) -> str:
     lines = ["| gait | falls | command (vx, vy, wz) @ fall time |", "|---|---|---|"]
     for gait, row in falls.items():
@@ -86,12 +109,22 @@ def main() -> None:
     args = parse_args()
     torch.set_num_threads(1)
     policy = load_policy(args.policy)
+    if args.language and args.nominal:
+        raise SystemExit("--language runs the language protocol as it is; it takes no --nominal")
+    if args.language and getattr(policy, "encoder", None) is None:
+        raise SystemExit(f"--language needs a policy with a language encoder (dmloco-lang), not {args.policy!r}")
     ranges = randomization(args.nominal) if args.nominal else None
-    falls = {gait: gait_falls(policy, gait, args.episodes, args.seed, ranges) for gait in args.gaits}
+    falls = {
+        gait: language_falls(policy, gait, args.episodes, args.seed)
+        if args.language
+        else gait_falls(policy, gait, args.episodes, args.seed, ranges)
+        for gait in args.gaits
+    }
     print(markdown(falls))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        result = {"policy": args.policy, "seed": args.seed, "nominal": args.nominal, "falls": falls}
+        result = {"policy": args.policy, "seed": args.seed, "nominal": args.nominal, "language": args.language}
+        result["falls"] = falls
         atomic_write_text(args.json, json.dumps(result, indent=1))
 
 

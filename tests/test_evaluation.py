@@ -121,3 +121,13 @@ def test_language_protocol_scores_the_decoded_gait():
     assert result["per_gait"]["trot"]["decoded_gait_accuracy"] == 0.0
     assert result["per_gait"]["pace"]["decoded_gait_accuracy"] == 1.0
     assert set(GAITS) >= set(result["per_gait"])
+
+
+def test_language_goals_cycle_a_gaits_instructions_and_show_their_decoding():
+    from dmloco_gym.evaluation import language_goals
+
+    instructions = [_Instruction("trot on", "trot"), _Instruction("trot more", "trot"), _Instruction("pace on", "pace")]
+    chosen, goals = language_goals(_ConstantEncoder(), instructions, "trot", episodes=3)
+    assert [item.text for item in chosen] == ["trot on", "trot more", "trot on"]
+    assert goals.gaits.tolist() == [GAITS.index("trot")] * 3 and goals.shown.shape[0] == 3
+    assert language_goals(_ConstantEncoder(), instructions, "bound", episodes=3) == ([], None)
