@@ -90,7 +90,7 @@ def language_falls(policy: Any, gait: str, episodes: int, seed: int) -> dict[str
         "commands": goals.commands[fell].round(3).tolist(),
         "fall_times_s": fall_times(records).round(2).tolist(),
         "instructions": [chosen[i].text for i in fell],
-        "decoded": [[*commands[i].round(3).tolist(), GAITS[int(gaits[i])]] for i in fell],
+        "decoded": [[*commands[i].astype(float).round(3).tolist(), GAITS[int(gaits[i])]] for i in fell],
     }
 
 
