@@ -33,6 +33,7 @@ from dmloco_gym import registration
 from dmloco_gym.evaluation import GAITS, episode_seed, fall_times, gait_index, language_goals, rollout
 from dmloco_gym.gaits import split_goal
 from dmloco_gym.io import atomic_write_text
+from dmloco_gym.language import load_corpus
 from dmloco_gym.randomization import DomainRandomization
 
 RANGES: tuple[str, ...] = tuple(field.name for field in dataclasses.fields(DomainRandomization))
@@ -77,11 +78,9 @@ def gait_falls(
     }
 
 
-def language_falls(policy: Any, gait: str, episodes: int, seed: int) -> dict[str, Any]:
+def language_falls(policy: Any, instructions: list[Any], gait: str, episodes: int, seed: int) -> dict[str, Any]:
     """The instructions, true and decoded goals and fall times of one gait's fallen language-protocol episodes."""
-    from dmloco_gym.language import load_corpus
-
-    chosen, goals = language_goals(policy.encoder, load_corpus()["test"], gait, episodes)
+    chosen, goals = language_goals(policy.encoder, instructions, gait, episodes)
     records = rollout(policy, registration.env_id(gait), episodes, episode_seed(seed, gait_index(gait)), goals=goals)
     fell = np.flatnonzero(records.terminated)
     commands, gaits = split_goal(goals.shown)
@@ -114,8 +113,9 @@ def main() -> None:
     if args.language and getattr(policy, "encoder", None) is None:
         raise SystemExit(f"--language needs a policy with a language encoder (dmloco-lang), not {args.policy!r}")
     ranges = randomization(args.nominal) if args.nominal else None
+    instructions = load_corpus()["test"] if args.language else []
     falls = {
-        gait: language_falls(policy, gait, args.episodes, args.seed)
+        gait: language_falls(policy, instructions, gait, args.episodes, args.seed)
         if args.language
         else gait_falls(policy, gait, args.episodes, args.seed, ranges)
         for gait in args.gaits
