@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import socket
 from pathlib import Path
@@ -24,6 +25,7 @@ from dmloco_algos.language import (
 )
 from dmloco_gym.gaits import COMMAND_RANGES, GAITS, GOAL_SIZE
 from dmloco_gym.language import DEFAULT_GAIT
+from dmloco_gym.language.reading import read_instruction
 
 # ---- number reader --------------------------------------------------------------------------
 
@@ -109,6 +111,22 @@ def test_a_gait_the_text_names_is_the_gait(encoder, text, gait):
     assert result.gait == gait
 
 
+def test_a_text_that_names_no_gait_gets_the_default_gait_whatever_the_network_leans_to(encoder):
+    text = "go forward at 0.4 m/s"
+    reading = read_instruction(text)
+    assert reading.gait is None
+    logits = np.zeros(len(CLASSES))
+    logits[CLASSES.index("pace")], logits[CLASSES.index("none")] = 8.0, -8.0  # the network sure it is a pace
+    velocity = np.array([0.4, 0.0, 0.0])
+    attention = np.zeros((encoder.config.max_quantities, 3))
+    assert encoder.decide(logits, velocity, reading, attention).gait == "trot"
+    network = LanguageGoalEncoder(encoder.head)
+    network.config = dataclasses.replace(encoder.config, unnamed_gait="network")
+    assert network.decide(logits, velocity, reading, attention).gait == "pace"
+    logits[CLASSES.index("none")] = 20.0  # no locomotion still rejects
+    assert not encoder.decide(logits, velocity, reading, attention).recognized
+
+
 @pytest.mark.parametrize(
     "text",
     ["go backward at 0.55 m/s with diagonal legs together", "go ahead at 0.3 m/s while turning right at 0.25 rad/s"],
@@ -180,6 +198,8 @@ def test_config_validation():
         EncoderConfig(readout="bag-of-words")
     with pytest.raises(ValueError, match="min_confidence"):
         EncoderConfig(min_confidence=1.5)
+    with pytest.raises(ValueError, match="unnamed_gait='guess'"):
+        EncoderConfig(unnamed_gait="guess")
 
 
 def test_alignment_loss_scores_speed_only_on_moving_axes():

@@ -349,6 +349,26 @@ def test_at_a_crawl_is_a_speed_not_a_gait():
 
 
 @pytest.mark.parametrize(
+    ("gait", "phrase"),
+    [
+        (gait, phrase)
+        for gait, words in GAIT_WORDS.items()
+        for phrase in (*words.verbs, *words.gerunds, *words.nouns)
+        if " " in phrase or "-" in phrase
+    ],
+)
+def test_every_gait_name_of_several_words_names_its_gait(gait, phrase):
+    reading = read_instruction(f"go forward with {phrase} please" if phrase.startswith("a") else f"{phrase} forward")
+    assert reading.flag is None, reading.reason
+    assert reading.gait == gait, reading.text
+
+
+def test_a_gait_phrase_after_a_negated_gait_is_the_gait_and_beside_another_a_contradiction():
+    assert read_instruction("never mind pacing, jump on all fours sideways to the right").gait == "pronk"
+    assert read_instruction("trot forward while jumping on all fours").flag == "contradiction"
+
+
+@pytest.mark.parametrize(
     ("gait", "phrase"), [(gait, phrase) for gait, phrases in LEG_PATTERN_PHRASES.items() for phrase in phrases]
 )
 def test_every_leg_pattern_of_the_corpus_is_read_as_its_gait(gait, phrase):

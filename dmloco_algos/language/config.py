@@ -15,6 +15,10 @@ MAX_INSTRUCTION_CHARS: int = 400
 READOUTS: tuple[str, ...] = ("tokens", "sentence")
 """``tokens``: per-token MLPs with max/attention pooling (shipped); ``sentence``: the paper's
 MLP on the pooled sentence embedding (ablation)."""
+UNNAMED_GAIT_RULES: tuple[str, ...] = ("default", "network")
+"""The gait of an instruction that names none: ``default``, the corpus' and the hand-written sets'
+convention (:data:`~dmloco_gym.language.DEFAULT_GAIT`, trot; shipped); ``network``, the gait head's
+most probable gait (before; ablation)."""
 
 
 @dataclass(frozen=True)
@@ -29,7 +33,9 @@ class EncoderConfig:
     :param window: the window MLP sees ``window`` word pieces either side, per layer.
     :param max_quantities: number slots K read per instruction.
     :param dropout: dropout on the hidden layers while training.
-    :param min_confidence: least gait probability for ``recognized=True``, in (0, 1).
+    :param min_confidence: least gait probability for ``recognized=True``, in (0, 1), where the network
+        picks the gait (``unnamed_gait="network"``, or decoding without the reader's rules).
+    :param unnamed_gait: one of :data:`UNNAMED_GAIT_RULES`: the gait of a text that names none.
     :param max_chars: longest accepted instruction, characters.
     :param value_clip: numbers are clipped to [-value_clip, value_clip] before use.
     :param embedding_model: the frozen sentence encoder (informational).
@@ -43,6 +49,7 @@ class EncoderConfig:
     max_quantities: int = 4
     dropout: float = 0.1
     min_confidence: float = 0.5
+    unnamed_gait: str = "default"
     max_chars: int = MAX_INSTRUCTION_CHARS
     value_clip: float = 1.0
     embedding_model: str = EMBEDDING_MODEL
@@ -52,6 +59,8 @@ class EncoderConfig:
             raise ValueError(f"readout={self.readout!r}; expected one of {list(READOUTS)}")
         if not 0.0 < self.min_confidence < 1.0:
             raise ValueError(f"min_confidence={self.min_confidence} must lie in (0, 1)")
+        if self.unnamed_gait not in UNNAMED_GAIT_RULES:
+            raise ValueError(f"unnamed_gait={self.unnamed_gait!r}; expected one of {list(UNNAMED_GAIT_RULES)}")
 
 
 @dataclass(frozen=True)

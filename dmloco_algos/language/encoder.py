@@ -11,7 +11,8 @@ Input without locomotion meaning (:meth:`LanguageGoalEncoder.interpret`)
   recognized and not embedded (no silent truncation);
 - the ``none`` class ("no locomotion", trained on generated distractors such as "make me a
   sandwich") wins the softmax: not recognized;
-- the winning gait's probability is below ``min_confidence`` (default 0.5): not recognized.
+- where the network picks the gait (``unnamed_gait="network"``, or decoding without the rules
+  below), the winning gait's probability is below ``min_confidence`` (default 0.5): not recognized.
 
 A not recognized instruction yields :data:`STOP_GOAL`: zero velocity in
 :data:`~dmloco_gym.language.DEFAULT_GAIT` (trot), ``recognized=False`` and the reason, never a
@@ -25,9 +26,13 @@ units in m/s and rad/s) and checked: an unknown gait, a contradiction (two gaits
 directions on one axis) or a non-finite number is rejected with that reason and a flag in
 ``LanguageGoal.flags``; a key=value command is read exactly, without the network.
 
-A text that names exactly one gait (``Reading.gait``: a gait word, or a leg pattern named as its
-gait) gets that gait; the network decides the gait only of a text that names none, and whether a
-text is locomotion at all (its ``none`` class still rejects).
+A text that names exactly one gait (``Reading.gait``: a gait word or phrase, or a leg pattern named
+as its gait) gets that gait; a text that names none gets
+:data:`~dmloco_gym.language.DEFAULT_GAIT` (trot), the convention of the corpus and of the
+hand-written sets (``unnamed_gait="default"``; ``"network"`` lets the gait head pick it, as before:
+on texts naming no gait it picked ``pace`` for "calmly yaw counterclockwise at a brisk pace" and
+``bound`` for "shuffle right"). The network decides whether a text is locomotion at all (its
+``none`` class still rejects).
 
 Sideways motion needs words for it: ``vy`` stays still, whatever the network says, unless the text
 names a side (``left``/``right`` read as a side, not a turn) or says ``sideways``, ``strafe``,
@@ -36,11 +41,11 @@ names a side (``left``/``right`` read as a side, not a turn) or says ``sideways`
 After the network, each moving axis takes its magnitude from what the text states: the number
 the axis attends to (attention >= 0.5 on one number slot of a matching unit), else the vague
 phrase's table value, else :data:`~dmloco_gym.language.UNSPECIFIED_SPEED` when the axis attends
-to words only. The network keeps deciding the gait (of a text that names none), which axes move
-and which number belongs to which axis; an axis the text gives exactly one direction word for
-(``Reading.directions``) moves even when the network leaves it still, in that direction (the
-network's sign decides only where the words give none). A magnitude beyond the command range is
-clamped to the range's edge, with ``clamped=True``, the ``"clamped"`` flag and the reason.
+to words only. The network keeps deciding which axes move and which number belongs to which
+axis; an axis the text gives exactly one direction word for (``Reading.directions``) moves even
+when the network leaves it still, in that direction (the network's sign decides only where the
+words give none). A magnitude beyond the command range is clamped to the range's edge, with
+``clamped=True``, the ``"clamped"`` flag and the reason.
 """
 
 from __future__ import annotations
@@ -184,6 +189,14 @@ class LanguageGoalEncoder:
         velocity = torch.where(moves > 0, speed, torch.zeros_like(speed))
         return logits.numpy(), velocity.numpy(), attention.numpy()
 
+    def _gait_of(self, reading: Reading | None) -> str | None:
+        """The gait the reading fixes: the one the text names; for a text that names none,
+        :data:`~dmloco_gym.language.DEFAULT_GAIT` under ``unnamed_gait="default"``, else ``None`` (the
+        network picks it)."""
+        if reading is None or reading.gait is not None:
+            return None if reading is None else reading.gait
+        return DEFAULT_GAIT if self.config.unnamed_gait == "default" else None
+
     def _reject_early(self, text: str) -> LanguageGoal | None:
         if not isinstance(text, str):
             raise TypeError(f"an instruction must be a str, got {type(text).__name__}: {text!r}")
@@ -208,8 +221,8 @@ class LanguageGoalEncoder:
         confidence = float(probabilities[best])
         if CLASSES[best] == NO_LOCOMOTION:
             return _stop(f"no locomotion meaning (p={confidence:.2f})", confidence)
-        named = reading.gait if reading is not None and attention is not None else None
-        if named is not None:  # the text names its gait: the network decides only that it is locomotion
+        named = self._gait_of(reading) if attention is not None else None
+        if named is not None:  # the text names its gait (or none: the default): the network decides only locomotion
             best, confidence = CLASSES.index(named), float(probabilities[CLASSES.index(named)])
         elif confidence < self.config.min_confidence:
             return _stop(

@@ -473,9 +473,26 @@ def name_described_gaits(text: str, notes: list[str]) -> str:
 # ---- 5. checks ------------------------------------------------------------------------------
 
 
+def _gait_phrases() -> dict[str, str]:
+    """The corpus' gait names of several words (``"jumping on all fours": "pronk"``), by gait."""
+    phrases: dict[str, str] = {}
+    for gait, words in GAIT_WORDS.items():
+        for phrase in (*words.verbs, *words.gerunds, *words.nouns, *words.names):
+            if " " in phrase or "-" in phrase:
+                phrases[phrase] = gait
+    return phrases
+
+
+GAIT_PHRASES: dict[str, str] = _gait_phrases()
+"""Gait names of several words of the corpus (``jump on all fours``, ``a diagonal trot``...), by gait."""
+_GAIT_PHRASE_RE = re.compile(r"\b(?:" + "|".join(map(re.escape, sorted(GAIT_PHRASES, key=len, reverse=True))) + r")\b")
+
+
 def _gaits_named(text: str) -> list[str]:
-    """Gaits the text names, in order, without the ``pace`` of a vague speed ("at a brisk pace")."""
+    """Gaits the text names, in order, by a one-word name or a phrase of :data:`GAIT_PHRASES`, without the
+    ``pace`` of a vague speed ("at a brisk pace")."""
     masked = re.sub(r"\bat an? \w+ pace\b|\bgallop-like\b|\bfrom (?:a )?\w+ to\b", " ", text)
+    masked = _GAIT_PHRASE_RE.sub(lambda match: f" {GAIT_PHRASES[match.group()]} ", masked)
     return [GAIT_SYNONYMS[w] for w in _WORD_RE.findall(masked) if w in GAIT_SYNONYMS]
 
 
