@@ -203,6 +203,21 @@ def _gait_synonyms() -> dict[str, str]:
 GAIT_SYNONYMS: dict[str, str] = _gait_synonyms()
 """One-word gait names of the corpus (``trot``, ``hopping``, ``amble``...), by gait."""
 
+
+def _gait_phrases() -> dict[str, str]:
+    """The corpus' gait names of several words (``"jumping on all fours": "pronk"``), by gait."""
+    phrases: dict[str, str] = {}
+    for gait, words in GAIT_WORDS.items():
+        for phrase in (*words.verbs, *words.gerunds, *words.nouns, *words.names):
+            if " " in phrase or "-" in phrase:
+                phrases[phrase] = gait
+    return phrases
+
+
+GAIT_PHRASES: dict[str, str] = _gait_phrases()
+"""Gait names of several words of the corpus (``jump on all fours``, ``a diagonal trot``...), by gait."""
+_GAIT_PHRASE_RE = re.compile(r"\b(?:" + "|".join(map(re.escape, sorted(GAIT_PHRASES, key=len, reverse=True))) + r")\b")
+
 TYPO_TARGETS: tuple[str, ...] = tuple(
     sorted(
         {*GAITS, *(GAIT_WORDS[g].gerunds[0] for g in GAITS), *_FORWARD, *_BACKWARD, "left", "right", "sideways", "leftward", "rightward", "strafe",
@@ -228,9 +243,13 @@ UNKNOWN_TYPO_TARGETS: tuple[str, ...] = tuple(
     f for f in _UNKNOWN_FORMS if len(f) >= 6 and f.isalpha() and f not in TYPO_TARGETS
 )
 """Forms of unknown gait words a typo is corrected to (``galop`` -> ``gallop``), so that they are rejected."""
-SYNONYM_TYPO_TARGETS: tuple[str, ...] = tuple(sorted(w for w in GAIT_SYNONYMS if len(w) >= 4 and w not in TYPO_TARGETS))
-"""The corpus' other one-word gait names a typo is corrected to (``ambble`` -> ``amble``, ``stoting`` ->
-``stotting``), like the unknown ones only from a word that is not English (``ample`` stays)."""
+_PHRASE_HEADS: frozenset[str] = frozenset(phrase.split()[0] for phrase in GAIT_PHRASES if " " in phrase)
+SYNONYM_TYPO_TARGETS: tuple[str, ...] = tuple(
+    sorted(w for w in {*GAIT_SYNONYMS, *_PHRASE_HEADS} if len(w) >= 4 and w.isalpha() and w not in TYPO_TARGETS)
+)
+"""The corpus' other one-word gait names, and the first words of its gait phrases, a typo is corrected to
+(``ambble`` -> ``amble``, ``stoting`` -> ``stotting``, ``jupm`` -> ``jump``), like the unknown ones only from a word
+that is not English (``ample`` and ``bump`` stay)."""
 
 
 @lru_cache(maxsize=1)
@@ -471,21 +490,6 @@ def name_described_gaits(text: str, notes: list[str]) -> str:
 
 
 # ---- 5. checks ------------------------------------------------------------------------------
-
-
-def _gait_phrases() -> dict[str, str]:
-    """The corpus' gait names of several words (``"jumping on all fours": "pronk"``), by gait."""
-    phrases: dict[str, str] = {}
-    for gait, words in GAIT_WORDS.items():
-        for phrase in (*words.verbs, *words.gerunds, *words.nouns, *words.names):
-            if " " in phrase or "-" in phrase:
-                phrases[phrase] = gait
-    return phrases
-
-
-GAIT_PHRASES: dict[str, str] = _gait_phrases()
-"""Gait names of several words of the corpus (``jump on all fours``, ``a diagonal trot``...), by gait."""
-_GAIT_PHRASE_RE = re.compile(r"\b(?:" + "|".join(map(re.escape, sorted(GAIT_PHRASES, key=len, reverse=True))) + r")\b")
 
 
 def _gaits_named(text: str) -> list[str]:
