@@ -98,7 +98,8 @@ class LanguageGoal:
     :param recognized: ``False`` when ``goal`` is :data:`STOP_GOAL` because the text was
         empty, too long, or had no (confident) locomotion meaning.
     :param reason: why, in words; for a recognized goal also what was clamped.
-    :param confidence: probability of the winning class.
+    :param confidence: probability of the winning class; where the text fixes the gait (it names one, or none:
+        the default), the probability that it is locomotion at all, 1 - p(``none``).
     :param clamped: a stated speed was beyond the command range and clamped to its edge.
     :param flags: :data:`~dmloco_gym.language.reading.FLAGS` codes: ``"clamped"``, or why the text was
         rejected (``"contradiction"``, ``"non_finite"``, ``"unknown_gait"``, ``"unknown_unit"``, ``"negated_only"``).
@@ -223,7 +224,7 @@ class LanguageGoalEncoder:
             return _stop(f"no locomotion meaning (p={confidence:.2f})", confidence)
         named = self._gait_of(reading) if attention is not None else None
         if named is not None:  # the text names its gait (or none: the default): the network decides only locomotion
-            best, confidence = CLASSES.index(named), float(probabilities[CLASSES.index(named)])
+            best, confidence = CLASSES.index(named), 1.0 - float(probabilities[CLASSES.index(NO_LOCOMOTION)])
         elif confidence < self.config.min_confidence:
             return _stop(
                 f"unsure which gait: {CLASSES[best]} has p={confidence:.2f} < {self.config.min_confidence}",
