@@ -74,7 +74,12 @@ def main() -> None:
         counts = " | ".join(str(len(misses[rule][name])) for rule in UNNAMED_GAIT_RULES)
         lines.append(f"| {name} | {len(rows)} | {counts} |")
     for rule in UNNAMED_GAIT_RULES:
-        lines += ["", f"## Wrong gaits with `{rule}` (all sets but train)", "", "| set | instruction | expected | decoded |"]
+        lines += [
+            "",
+            f"## Wrong gaits with `{rule}` (all sets but train)",
+            "",
+            "| set | instruction | expected | decoded |",
+        ]
         lines.append("|---|---|---|---|")
         for name in sets:
             if name != "train":
