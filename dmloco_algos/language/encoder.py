@@ -194,8 +194,10 @@ class LanguageGoalEncoder:
         """The gait the reading fixes: the one the text names; for a text that names none,
         :data:`~dmloco_gym.language.DEFAULT_GAIT` under ``unnamed_gait="default"``, else ``None`` (the
         network picks it)."""
-        if reading is None or reading.gait is not None:
-            return None if reading is None else reading.gait
+        if reading is None:
+            return None
+        if reading.gait is not None:
+            return reading.gait
         return DEFAULT_GAIT if self.config.unnamed_gait == "default" else None
 
     def _reject_early(self, text: str) -> LanguageGoal | None:
